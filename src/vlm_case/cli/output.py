@@ -1,0 +1,53 @@
+"""How every command reports: human text, or one JSON object on the last line with --json."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    """What a command produced: text for people and the same facts as a JSON object."""
+
+    text: str
+    data: dict[str, Any]
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(item) for item in value]
+    return value
+
+
+def emit(result: CommandResult, as_json: bool) -> None:
+    """Print a result; with ``as_json`` the last line is one JSON object."""
+    if as_json:
+        print(json.dumps(_json_safe(result.data), allow_nan=False))
+    else:
+        print(result.text)
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number (rejects nan and inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def add_json_flag(parser: argparse.ArgumentParser) -> None:
+    """Give a (sub)command the --json switch."""
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object on the last line"
+    )

@@ -1,0 +1,47 @@
+"""Scene context: labels, the instruction prompt, the strict answer parser and the mapping Phi."""
+
+from vlm_case.context.labels import (
+    FIELD_TYPES,
+    IlluminationAssistance,
+    RoadSurface,
+    SceneContext,
+    TimeOfDay,
+    Weather,
+)
+from vlm_case.context.mapping import (
+    NOMINAL_PARAMETERS,
+    EnvelopeParameters,
+    FrictionTable,
+    IlluminationScores,
+    MappingConfig,
+    TimeOfDayScores,
+    WeatherScores,
+    most_conservative_parameters,
+    to_parameters,
+)
+from vlm_case.context.parser import ContextParseError, ParseErrorKind, parse_context
+from vlm_case.context.prompt import CONTEXT_PROMPT, DEFAULT_PROMPT, ContextPrompt
+
+__all__ = [
+    "CONTEXT_PROMPT",
+    "DEFAULT_PROMPT",
+    "FIELD_TYPES",
+    "NOMINAL_PARAMETERS",
+    "ContextParseError",
+    "ContextPrompt",
+    "EnvelopeParameters",
+    "FrictionTable",
+    "IlluminationAssistance",
+    "IlluminationScores",
+    "MappingConfig",
+    "ParseErrorKind",
+    "RoadSurface",
+    "SceneContext",
+    "TimeOfDay",
+    "TimeOfDayScores",
+    "Weather",
+    "WeatherScores",
+    "most_conservative_parameters",
+    "parse_context",
+    "to_parameters",
+]

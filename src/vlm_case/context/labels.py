@@ -1,0 +1,96 @@
+"""The scene context: four categorical fields a camera can resolve (paper Eq. 4, SPEC §2).
+
+The JSON keys and label strings are exactly those a model is asked to emit, so the enum
+values double as the wire format.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Any
+
+
+class RoadSurface(enum.StrEnum):
+    """What the pavement is covered with; it sets the friction coefficient."""
+
+    DRY = "dry"
+    WET = "wet"
+    SNOW = "snow"
+
+
+class Weather(enum.StrEnum):
+    """What the atmosphere between the camera and the road ahead holds."""
+
+    CLEAR = "clear"
+    HEAVY_RAIN = "heavy_rain"
+    DENSE_FOG = "dense_fog"
+
+
+class TimeOfDay(enum.StrEnum):
+    """Whether ambient light is daylight."""
+
+    DAY = "day"
+    NIGHT = "night"
+
+
+class IlluminationAssistance(enum.StrEnum):
+    """Artificial light that supports forward perception (streetlights, high beams)."""
+
+    NONE = "none"
+    PARTIAL = "partial"
+    STRONG = "strong"
+
+
+@dataclass(frozen=True, slots=True)
+class SceneContext:
+    """One discrete scene context ``c = [c_s, c_w, c_d, c_l]`` (paper Eq. 4)."""
+
+    road_surface: RoadSurface
+    weather: Weather
+    time_of_day: TimeOfDay
+    illumination_assistance: IlluminationAssistance
+
+    def __post_init__(self) -> None:
+        for name, kind in FIELD_TYPES.items():
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise TypeError(f"{name}: expected {kind.__name__}, got {value!r}")
+
+    @classmethod
+    def from_labels(
+        cls,
+        road_surface: str,
+        weather: str,
+        time_of_day: str,
+        illumination_assistance: str,
+    ) -> SceneContext:
+        """Build a context from label strings, raising ``ValueError`` naming a bad label."""
+        values = {
+            "road_surface": road_surface,
+            "weather": weather,
+            "time_of_day": time_of_day,
+            "illumination_assistance": illumination_assistance,
+        }
+        converted: dict[str, Any] = {}
+        for name, label in values.items():
+            kind = FIELD_TYPES[name]
+            try:
+                converted[name] = kind(label)
+            except ValueError:
+                allowed = ", ".join(member.value for member in kind)
+                raise ValueError(f"{name}: {label!r} is not one of {allowed}") from None
+        return cls(**converted)
+
+    def to_json_dict(self) -> dict[str, str]:
+        """The context as the JSON object a model is asked to answer."""
+        return {name: str(getattr(self, name)) for name in FIELD_TYPES}
+
+
+FIELD_TYPES: dict[str, type[enum.StrEnum]] = {
+    "road_surface": RoadSurface,
+    "weather": Weather,
+    "time_of_day": TimeOfDay,
+    "illumination_assistance": IlluminationAssistance,
+}
+"""The four context fields in the order of the output schema, with their label types."""

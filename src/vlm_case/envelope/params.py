@@ -1,0 +1,126 @@
+"""Parameters of the context-adaptive safety envelope (SPEC §3), with their defaults."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from vlm_case.validation import (
+    ConfigError,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothingWidths:
+    """Widths of the smooth approximations of max, min and |.| (0 = exact, the default).
+
+    A gradient-based solver (the MPC) wants smooth expressions; a monitor wants exact ones.
+    Every smoothing used here errs on the safe side except the square-root floors, which
+    move by less than the width: smooth max(x, 0) >= max(x, 0) (larger drift), smooth |x| >= |x|
+    (larger footprint), smooth min(b, b_max) <= min (less assumed braking).
+
+    Attributes:
+        speed_mps: width for the outward lateral speeds max(0, +-v sin e_psi).
+        trig: width for |sin e_psi| and |cos e_psi| in the footprint.
+        accel_mps2: width, in m/s^2, for the braking minimum and the square-root floors.
+    """
+
+    speed_mps: float = 0.0
+    trig: float = 0.0
+    accel_mps2: float = 0.0
+
+    def __post_init__(self) -> None:
+        require_non_negative("speed_mps", self.speed_mps)
+        require_non_negative("trig", self.trig)
+        require_non_negative("accel_mps2", self.accel_mps2)
+
+    @property
+    def is_exact(self) -> bool:
+        """True when no expression is smoothed."""
+        return self.speed_mps == 0.0 and self.trig == 0.0 and self.accel_mps2 == 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class EnvelopeConfig:
+    """Physical and RSS parameters of U_safe = U_fric ∩ U_lon ∩ U_lat (SPEC §3 defaults).
+
+    Attributes:
+        response_time_lon_s: rho_lon, longitudinal response time.
+        response_accel_mps2: a_bar, worst-case ego acceleration during the response time.
+        lead_max_brake_mps2: b_L, the largest braking the lead may apply.
+        max_brake_mps2: b_max, the mechanical braking limit.
+        margin_base_m: d0, base of the observability margin.
+        margin_headway_s: tau, speed-proportional part of the observability margin.
+        margin_exponent: alpha in (0, 1], shape of the margin in (1 - o_f).
+        standstill_gap_m: d_stop, a gap the proper response never closes.
+        friction_margin: f_m in (0, 1], share of mu g the envelope lets the tyres use.
+        response_time_lat_s: rho_lat, lateral response time.
+        wheelbase_m: L.
+        vehicle_length_m: L_v.
+        vehicle_width_m: w_v.
+        gravity_mps2: g.
+        braking_floor_mps2: lower bound on the braking b the RSS distance assumes; only
+            reached when the curve ahead already uses the whole friction budget.
+        lateral_response_floor_mps2: lower bound on a_y_resp; only reached when the
+            longitudinal action already uses the whole friction budget.
+        limit_braking_to_lead: also cap b at b_L (default True). The RSS stopping-distance
+            argument is exact only when the ego brakes no harder than the lead can: with
+            b > b_L the relative speed can reverse while both brake, and the gap's minimum
+            then falls before the final stop (a collision the formula does not see). False
+            gives the literal b = min(sqrt(...), b_max) of SPEC §3.
+        smoothing: widths of smooth approximations (exact by default).
+    """
+
+    response_time_lon_s: float = 0.5
+    response_accel_mps2: float = 1.5
+    lead_max_brake_mps2: float = 6.0
+    max_brake_mps2: float = 8.0
+    margin_base_m: float = 5.0
+    margin_headway_s: float = 1.5
+    margin_exponent: float = 0.5
+    standstill_gap_m: float = 3.0
+    friction_margin: float = 0.85
+    response_time_lat_s: float = 0.3
+    wheelbase_m: float = 2.875
+    vehicle_length_m: float = 4.7
+    vehicle_width_m: float = 1.9
+    gravity_mps2: float = 9.81
+    braking_floor_mps2: float = 0.1
+    lateral_response_floor_mps2: float = 0.1
+    limit_braking_to_lead: bool = True
+    smoothing: SmoothingWidths = field(default_factory=SmoothingWidths)
+
+    def __post_init__(self) -> None:
+        require_non_negative("response_time_lon_s", self.response_time_lon_s)
+        require_non_negative("response_accel_mps2", self.response_accel_mps2)
+        require_positive("lead_max_brake_mps2", self.lead_max_brake_mps2)
+        require_positive("max_brake_mps2", self.max_brake_mps2)
+        require_non_negative("margin_base_m", self.margin_base_m)
+        require_non_negative("margin_headway_s", self.margin_headway_s)
+        require_in_range("margin_exponent", self.margin_exponent, 0.0, 1.0, low_inclusive=False)
+        require_non_negative("standstill_gap_m", self.standstill_gap_m)
+        require_in_range("friction_margin", self.friction_margin, 0.0, 1.0, low_inclusive=False)
+        require_non_negative("response_time_lat_s", self.response_time_lat_s)
+        require_positive("wheelbase_m", self.wheelbase_m)
+        require_positive("vehicle_length_m", self.vehicle_length_m)
+        require_positive("vehicle_width_m", self.vehicle_width_m)
+        require_positive("gravity_mps2", self.gravity_mps2)
+        require_positive("braking_floor_mps2", self.braking_floor_mps2)
+        require_positive("lateral_response_floor_mps2", self.lateral_response_floor_mps2)
+        if not isinstance(self.limit_braking_to_lead, bool):
+            raise ConfigError(
+                f"limit_braking_to_lead: expected true or false, got {self.limit_braking_to_lead!r}"
+            )
+        if not isinstance(self.smoothing, SmoothingWidths):
+            raise ConfigError(f"smoothing: expected SmoothingWidths, got {self.smoothing!r}")
+        if self.braking_floor_mps2 > min(self.max_brake_mps2, self.lead_max_brake_mps2):
+            raise ConfigError(
+                f"braking_floor_mps2: {self.braking_floor_mps2} exceeds the braking limits"
+            )
+
+    def exact(self) -> EnvelopeConfig:
+        """The same envelope with every smoothing width set to zero."""
+        return dataclasses.replace(self, smoothing=SmoothingWidths())

@@ -1,0 +1,171 @@
+"""Boundary validation shared by every layer: field checks and strict config loading.
+
+Parameters in vlm-case are frozen dataclasses that validate themselves in ``__post_init__``
+with the helpers below, so a bad value is reported with the name of the field that holds it.
+:func:`from_mapping` builds such a dataclass (recursively) from a plain mapping, the shape
+YAML gives, and rejects unknown keys instead of ignoring them: a typo in a config file is an
+error, never a silently used default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value or file is invalid; the message names the offending field."""
+
+
+class InvalidInputError(ValueError):
+    """A run-time input (a state, an action, an observation) is invalid; names the field."""
+
+
+def require_finite(name: str, value: float) -> float:
+    """Return ``value`` as a float, or raise :class:`ConfigError` if it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    return number
+
+
+def require_positive(name: str, value: float) -> float:
+    """Return ``value`` if it is a finite number > 0."""
+    number = require_finite(name, value)
+    if number <= 0.0:
+        raise ConfigError(f"{name}: must be > 0, got {value!r}")
+    return number
+
+
+def require_non_negative(name: str, value: float) -> float:
+    """Return ``value`` if it is a finite number >= 0."""
+    number = require_finite(name, value)
+    if number < 0.0:
+        raise ConfigError(f"{name}: must be >= 0, got {value!r}")
+    return number
+
+
+def require_in_range(
+    name: str,
+    value: float,
+    low: float,
+    high: float,
+    *,
+    low_inclusive: bool = True,
+    high_inclusive: bool = True,
+) -> float:
+    """Return ``value`` if it lies in the interval between ``low`` and ``high``."""
+    number = require_finite(name, value)
+    above = number >= low if low_inclusive else number > low
+    below = number <= high if high_inclusive else number < high
+    if not (above and below):
+        left = "[" if low_inclusive else "("
+        right = "]" if high_inclusive else ")"
+        raise ConfigError(f"{name}: must be in {left}{low}, {high}{right}, got {value!r}")
+    return number
+
+
+def from_mapping(cls: type[T], data: Any, *, path: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a mapping, rejecting unknown keys.
+
+    Missing keys take the dataclass defaults. Nested dataclass fields are built from nested
+    mappings, enum fields from their values, and numbers are checked by the dataclass's own
+    validation. Errors are :class:`ConfigError` naming the dotted path of the bad key.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    where = path or cls.__name__
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(str(key) for key in data if key not in fields)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(fields))}"
+        )
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        field_path = f"{path}.{key}" if path else str(key)
+        kwargs[key] = _convert(hints[key], value, field_path)
+    try:
+        return cls(**kwargs)
+    except ConfigError as error:
+        raise ConfigError(f"{path}.{error}" if path else str(error)) from None
+
+
+def _convert(annotation: Any, value: Any, path: str) -> Any:
+    """Convert one YAML value to the annotated field type (dataclass, enum, tuple, scalar)."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        options = [arg for arg in typing.get_args(annotation) if arg is not type(None)]
+        if value is None:
+            return None
+        if len(options) == 1:
+            return _convert(options[0], value, path)
+        return value
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
+        return from_mapping(annotation, value, path=path)
+    if isinstance(annotation, type) and issubclass(annotation, enum.Enum):
+        try:
+            return annotation(value)
+        except ValueError:
+            allowed = ", ".join(str(member.value) for member in annotation)
+            raise ConfigError(f"{path}: {value!r} is not one of {allowed}") from None
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        return value
+    if annotation is float:
+        return require_finite(path, value)
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def load_yaml_mapping(path: Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping; empty files give an empty mapping."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read configuration file ({error.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path}: not valid YAML ({error})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def to_plain(value: Any) -> Any:
+    """Turn a (nested) dataclass of parameters into plain YAML/JSON-ready data."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, tuple | list):
+        return [to_plain(item) for item in value]
+    return value
