@@ -23,7 +23,7 @@ from .strategies import floats
 if platform.system() != "Linux" or platform.machine() != "x86_64":  # no wheels elsewhere
     pytest.skip("ad-rss ships wheels for Linux x86-64 only", allow_module_level=True)
 
-import ad_rss as ad  # noqa: E402  (required on Linux x86-64: part of the test extra)
+import ad_rss as ad  # required on Linux x86-64: part of the test extra
 
 AD_RSS_PRECISION_M = float(ad.physics.Distance.cPrecisionValue)
 """ad-rss compares distances with this precision (1e-3 m): a raw RSS distance within it

@@ -40,6 +40,8 @@ from vlm_case.validation import InvalidInputError
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+FloatLike = float | FloatArray
+"""A scalar or an array of floats; state and action fields are stored as float64 arrays."""
 
 MEMBERSHIP_TOL = 1e-9
 """Margins above -MEMBERSHIP_TOL count as inside (absorbs floating-point round-off only)."""
@@ -92,13 +94,13 @@ class LaneState:
         curvature_ahead_1pm: kappa_max, the largest |curvature| over the preview (>= 0).
     """
 
-    lateral_offset_m: ArrayLike
-    heading_error_rad: ArrayLike
-    speed_mps: ArrayLike
-    gap_m: ArrayLike = math.inf
-    lead_speed_mps: ArrayLike = 0.0
-    lane_width_m: ArrayLike = DEFAULT_LANE_WIDTH_M
-    curvature_ahead_1pm: ArrayLike = 0.0
+    lateral_offset_m: FloatLike
+    heading_error_rad: FloatLike
+    speed_mps: FloatLike
+    gap_m: FloatLike = math.inf
+    lead_speed_mps: FloatLike = 0.0
+    lane_width_m: FloatLike = DEFAULT_LANE_WIDTH_M
+    curvature_ahead_1pm: FloatLike = 0.0
 
     def __post_init__(self) -> None:
         checks: dict[str, dict[str, bool]] = {
@@ -124,8 +126,8 @@ class LaneState:
 class Action:
     """u = [a, delta]: commanded longitudinal acceleration and front steering angle."""
 
-    accel_mps2: ArrayLike
-    steer_rad: ArrayLike
+    accel_mps2: FloatLike
+    steer_rad: FloatLike
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "accel_mps2", _as_float_array("accel_mps2", self.accel_mps2))

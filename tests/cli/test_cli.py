@@ -1,0 +1,294 @@
+"""The command line: outputs, the JSON last line, and exit code 2 on bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vlm_case.cli.main import main
+
+
+def _run(
+    capsys: pytest.CaptureFixture[str], *argv: str, stdin: str | None = None
+) -> tuple[int, str, str]:
+    if stdin is not None:
+        sys.stdin = io.StringIO(stdin)
+    try:
+        code = main(list(argv))
+    finally:
+        sys.stdin = sys.__stdin__
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _last_json(out: str) -> dict[str, object]:
+    data = json.loads(out.strip().splitlines()[-1])
+    assert isinstance(data, dict)
+    return data
+
+
+def test_context_map_snow_night_strong(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(
+        capsys,
+        "context",
+        "map",
+        "--road-surface",
+        "snow",
+        "--weather",
+        "clear",
+        "--time-of-day",
+        "night",
+        "--illumination-assistance",
+        "strong",
+        "--json",
+    )
+    assert code == 0
+    data = _last_json(out)
+    assert data["mu"] == 0.2
+    assert data["o_f"] == pytest.approx(0.8333333333)
+
+
+def test_context_map_rejects_unknown_labels(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as caught:
+        _run(
+            capsys,
+            "context",
+            "map",
+            "--road-surface",
+            "ice",
+            "--weather",
+            "clear",
+            "--time-of-day",
+            "day",
+            "--illumination-assistance",
+            "none",
+        )
+    assert caught.value.code == 2
+    assert "invalid choice: 'ice'" in capsys.readouterr().err
+
+
+def test_context_parse_accepts_a_fenced_answer(capsys: pytest.CaptureFixture[str]) -> None:
+    answer = (
+        '```json\n{"road_surface": "snow", "weather": "clear", "time_of_day": "night", '
+        '"illumination_assistance": "strong"}\n```\n'
+    )
+    code, out, err = _run(capsys, "context", "parse", "--json", stdin=answer)
+    assert code == 0, err
+    assert _last_json(out) == {
+        "road_surface": "snow",
+        "weather": "clear",
+        "time_of_day": "night",
+        "illumination_assistance": "strong",
+    }
+
+
+@pytest.mark.parametrize(
+    ("answer", "fragment"),
+    [
+        ('{"road_surface": "snow"}', "missing key"),
+        ("I think it is snowing.", "not valid JSON"),
+        ("", "empty"),
+    ],
+)
+def test_context_parse_invalid_answer_exits_2_with_one_line(
+    capsys: pytest.CaptureFixture[str], answer: str, fragment: str
+) -> None:
+    code, out, err = _run(capsys, "context", "parse", "--json", stdin=answer)
+    assert code == 2
+    assert out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert fragment in err
+
+
+def test_envelope_reports_d_lon_margins_and_membership(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(
+        capsys,
+        "envelope",
+        "--speed-mps",
+        "25",
+        "--gap-m",
+        "200",
+        "--lead-speed-mps",
+        "25",
+        "--mu",
+        "0.2",
+        "--o-f",
+        "0.8333",
+        "--e-y-m",
+        "0.1",
+        "--accel-mps2",
+        "-1",
+        "--json",
+    )
+    assert code == 0
+    data = _last_json(out)
+    for key in (
+        "d_lon_m",
+        "lon_margin_m",
+        "friction_margin_mps2",
+        "lat_margin_left_m",
+        "lat_margin_right_m",
+        "in_friction",
+        "in_lon",
+        "in_lat",
+        "in_envelope",
+    ):
+        assert key in data
+    assert data["in_envelope"] is True
+    assert data["lon_margin_m"] == pytest.approx(200.0 - float(data["d_lon_m"]))  # type: ignore[arg-type]
+
+
+def test_envelope_text_output_says_which_set_is_violated(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code, out, _ = _run(
+        capsys,
+        "envelope",
+        "--speed-mps",
+        "25",
+        "--gap-m",
+        "40",
+        "--lead-speed-mps",
+        "25",
+        "--mu",
+        "0.2",
+        "--o-f",
+        "0.8333",
+    )
+    assert code == 0
+    assert "OUTSIDE" in out
+    assert "longitudinal VIOLATED" in out
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "fragment"),
+    [
+        ("--mu", "0", "--mu: must be in (0.0, 1.0]"),
+        ("--mu", "1.5", "--mu: must be in"),
+        ("--o-f", "1.2", "--o-f: must be in [0.0, 1.0]"),
+        ("--speed-mps", "-3", "--speed-mps: must be >= 0"),
+        ("--gap-m", "-1", "--gap-m: must be >= 0"),
+    ],
+)
+def test_envelope_bad_values_exit_2_naming_the_flag(
+    capsys: pytest.CaptureFixture[str], flag: str, value: str, fragment: str
+) -> None:
+    args = {
+        "--speed-mps": "20",
+        "--gap-m": "50",
+        "--lead-speed-mps": "20",
+        "--mu": "0.5",
+        "--o-f": "1",
+    }
+    args[flag] = value
+    argv = ["envelope"] + [item for pair in args.items() for item in pair]
+    code, _, err = _run(capsys, *argv)
+    assert code == 2
+    assert fragment in err
+
+
+def test_envelope_nan_is_rejected_by_the_argument_parser(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as caught:
+        _run(
+            capsys,
+            "envelope",
+            "--speed-mps",
+            "nan",
+            "--gap-m",
+            "5",
+            "--lead-speed-mps",
+            "1",
+            "--mu",
+            "0.5",
+            "--o-f",
+            "1",
+        )
+    assert caught.value.code == 2
+    assert "not a finite number" in capsys.readouterr().err
+
+
+def test_bad_config_file_exits_2_naming_the_key(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("envelope:\n  rho_lon: 0.4\n")
+    code, _, err = _run(capsys, "--config", str(path), "demo")
+    assert code == 2
+    assert "unknown key(s) rho_lon" in err
+
+
+def test_config_file_changes_the_result(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    path = tmp_path / "wide.yaml"
+    path.write_text("envelope:\n  standstill_gap_m: 10.0\n")
+    base = [
+        "envelope",
+        "--speed-mps",
+        "0",
+        "--gap-m",
+        "5",
+        "--lead-speed-mps",
+        "0",
+        "--mu",
+        "0.8",
+        "--o-f",
+        "1",
+        "--json",
+    ]
+    _, default_out, _ = _run(capsys, *base)
+    _, wide_out, _ = _run(capsys, "--config", str(path), *base)
+    gap = float(_last_json(wide_out)["d_lon_m"]) - float(_last_json(default_out)["d_lon_m"])  # type: ignore[arg-type]
+    assert gap == pytest.approx(7.0)
+
+
+def test_demo_lists_every_condition(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(capsys, "demo", "--json")
+    assert code == 0
+    rows = _last_json(out)["conditions"]
+    assert isinstance(rows, list)
+    by_id = {row["condition"]: row for row in rows}
+    assert set(by_id) == {"N1", "N2", "N3", "L1", "L2", "L3", "L4", "L5", "C1", "C2", "C3"}
+    gaps = [by_id[c]["d_lon_m"] for c in ("L1", "L3", "L2", "L4", "L5")]
+    assert gaps == sorted(gaps)
+    assert by_id["C3"]["d_lon_m"] > by_id["C2"]["d_lon_m"] > by_id["C1"]["d_lon_m"]
+
+
+def test_config_command_prints_the_resolved_tree(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(capsys, "config", "--json")
+    assert code == 0
+    config = _last_json(out)["config"]
+    assert isinstance(config, dict)
+    assert config["envelope"]["friction_margin"] == 0.85
+
+
+def test_console_script_is_installed() -> None:
+    executable = shutil.which("vlm-case") or str(Path(sys.executable).with_name("vlm-case"))
+    completed = subprocess.run(
+        [
+            executable,
+            "context",
+            "map",
+            "--road-surface",
+            "wet",
+            "--weather",
+            "heavy_rain",
+            "--time-of-day",
+            "night",
+            "--illumination-assistance",
+            "partial",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert json.loads(completed.stdout.splitlines()[-1]) == {"mu": 0.4, "o_f": 0.5}

@@ -1,0 +1,86 @@
+"""The configuration tree: defaults from SPEC, YAML overrides, unknown keys rejected."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from vlm_case.config import VlmCaseConfig, dump_config, load_config
+from vlm_case.envelope import EnvelopeConfig
+from vlm_case.validation import ConfigError
+
+
+def test_defaults_are_the_spec_values() -> None:
+    envelope = VlmCaseConfig().envelope
+    assert (envelope.response_time_lon_s, envelope.response_accel_mps2) == (0.5, 1.5)
+    assert (envelope.lead_max_brake_mps2, envelope.max_brake_mps2) == (6.0, 8.0)
+    assert (envelope.margin_base_m, envelope.margin_headway_s, envelope.margin_exponent) == (
+        5.0,
+        1.5,
+        0.5,
+    )
+    assert (envelope.standstill_gap_m, envelope.friction_margin) == (3.0, 0.85)
+    assert envelope.response_time_lat_s == 0.3
+    assert (envelope.wheelbase_m, envelope.vehicle_length_m, envelope.vehicle_width_m) == (
+        2.875,
+        4.7,
+        1.9,
+    )
+
+
+def test_yaml_overrides_a_subset_and_keeps_the_rest(tmp_path: Path) -> None:
+    path = tmp_path / "run.yaml"
+    path.write_text("envelope:\n  friction_margin: 1.0\n  smoothing:\n    speed_mps: 0.5\n")
+    config = load_config(path)
+    assert config.envelope.friction_margin == 1.0
+    assert config.envelope.smoothing.speed_mps == 0.5
+    assert config.envelope.standstill_gap_m == 3.0
+    assert config.mapping.friction.snow == 0.2
+
+
+def test_dumped_configuration_loads_back_identically(tmp_path: Path) -> None:
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_config(VlmCaseConfig()))
+    assert load_config(path) == VlmCaseConfig()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("envelope:\n  frition_margin: 0.9\n", r"envelope: unknown key\(s\) frition_margin"),
+        ("envelop: {}\n", r"unknown key\(s\) envelop"),
+        ("envelope:\n  friction_margin: 0.0\n", r"envelope\.friction_margin: must be in"),
+        ("envelope:\n  standstill_gap_m: -1\n", r"envelope\.standstill_gap_m: must be >= 0"),
+        ("envelope:\n  wheelbase_m: .nan\n", r"envelope\.wheelbase_m: must be finite"),
+        ("envelope:\n  limit_braking_to_lead: 1\n", r"limit_braking_to_lead: expected true"),
+        ("envelope:\n  smoothing:\n    trig: -0.1\n", r"envelope\.smoothing\.trig"),
+        ("envelope: 3\n", r"envelope: expected a mapping"),
+        ("- a\n- b\n", r"top level must be a mapping"),
+        ("envelope: [\n", r"not valid YAML"),
+    ],
+)
+def test_bad_files_are_rejected_naming_the_key(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "absent.yaml")
+
+
+def test_empty_file_means_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "empty.yaml"
+    path.write_text("")
+    assert load_config(path) == VlmCaseConfig()
+
+
+def test_parameters_are_frozen() -> None:
+    config = EnvelopeConfig()
+    with pytest.raises(AttributeError):
+        config.friction_margin = 1.0  # type: ignore[misc]
+    assert yaml.safe_load(dump_config(VlmCaseConfig()))["envelope"]["friction_margin"] == 0.85
