@@ -16,20 +16,14 @@ from vlm_case.cli import context_cmd, demo, envelope_cmd
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.context.parser import ContextParseError
-from vlm_case.validation import ConfigError, InvalidInputError
+from vlm_case.validation import ConfigError, InvalidInputError, to_plain
 
 EXIT_BAD_INPUT = 2
 
 
 def _config_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     del args
-    return CommandResult(text=dump_config(config).rstrip(), data={"config": _plain(config)})
-
-
-def _plain(config: VlmCaseConfig) -> object:
-    from vlm_case.validation import to_plain
-
-    return to_plain(config)
+    return CommandResult(text=dump_config(config).rstrip(), data={"config": to_plain(config)})
 
 
 def build_parser() -> argparse.ArgumentParser:
