@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import shlex
 import shutil
 import subprocess
 import sys
@@ -15,8 +16,10 @@ from vlm_case.cli.main import main
 
 
 def _run(
-    capsys: pytest.CaptureFixture[str], *argv: str, stdin: str | None = None
+    capsys: pytest.CaptureFixture[str], command: str | list[str], stdin: str | None = None
 ) -> tuple[int, str, str]:
+    """Run ``vlm-case`` in-process on a command line; return (exit code, stdout, stderr)."""
+    argv = shlex.split(command) if isinstance(command, str) else command
     if stdin is not None:
         sys.stdin = io.StringIO(stdin)
     try:
@@ -36,17 +39,8 @@ def _last_json(out: str) -> dict[str, object]:
 def test_context_map_snow_night_strong(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(
         capsys,
-        "context",
-        "map",
-        "--road-surface",
-        "snow",
-        "--weather",
-        "clear",
-        "--time-of-day",
-        "night",
-        "--illumination-assistance",
-        "strong",
-        "--json",
+        "context map --road-surface snow --weather clear --time-of-day night "
+        "--illumination-assistance strong --json",
     )
     assert code == 0
     data = _last_json(out)
@@ -58,16 +52,8 @@ def test_context_map_rejects_unknown_labels(capsys: pytest.CaptureFixture[str]) 
     with pytest.raises(SystemExit) as caught:
         _run(
             capsys,
-            "context",
-            "map",
-            "--road-surface",
-            "ice",
-            "--weather",
-            "clear",
-            "--time-of-day",
-            "day",
-            "--illumination-assistance",
-            "none",
+            "context map --road-surface ice --weather clear --time-of-day day "
+            "--illumination-assistance none",
         )
     assert caught.value.code == 2
     assert "invalid choice: 'ice'" in capsys.readouterr().err
@@ -78,7 +64,7 @@ def test_context_parse_accepts_a_fenced_answer(capsys: pytest.CaptureFixture[str
         '```json\n{"road_surface": "snow", "weather": "clear", "time_of_day": "night", '
         '"illumination_assistance": "strong"}\n```\n'
     )
-    code, out, err = _run(capsys, "context", "parse", "--json", stdin=answer)
+    code, out, err = _run(capsys, "context parse --json", stdin=answer)
     assert code == 0, err
     assert _last_json(out) == {
         "road_surface": "snow",
@@ -99,7 +85,7 @@ def test_context_parse_accepts_a_fenced_answer(capsys: pytest.CaptureFixture[str
 def test_context_parse_invalid_answer_exits_2_with_one_line(
     capsys: pytest.CaptureFixture[str], answer: str, fragment: str
 ) -> None:
-    code, out, err = _run(capsys, "context", "parse", "--json", stdin=answer)
+    code, out, err = _run(capsys, "context parse --json", stdin=answer)
     assert code == 2
     assert out == ""
     assert len(err.strip().splitlines()) == 1
@@ -109,22 +95,8 @@ def test_context_parse_invalid_answer_exits_2_with_one_line(
 def test_envelope_reports_d_lon_margins_and_membership(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(
         capsys,
-        "envelope",
-        "--speed-mps",
-        "25",
-        "--gap-m",
-        "200",
-        "--lead-speed-mps",
-        "25",
-        "--mu",
-        "0.2",
-        "--o-f",
-        "0.8333",
-        "--e-y-m",
-        "0.1",
-        "--accel-mps2",
-        "-1",
-        "--json",
+        "envelope --speed-mps 25 --gap-m 200 --lead-speed-mps 25 --mu 0.2 --o-f 0.8333 "
+        "--e-y-m 0.1 --accel-mps2 -1 --json",
     )
     assert code == 0
     data = _last_json(out)
@@ -149,17 +121,7 @@ def test_envelope_text_output_says_which_set_is_violated(
 ) -> None:
     code, out, _ = _run(
         capsys,
-        "envelope",
-        "--speed-mps",
-        "25",
-        "--gap-m",
-        "40",
-        "--lead-speed-mps",
-        "25",
-        "--mu",
-        "0.2",
-        "--o-f",
-        "0.8333",
+        "envelope --speed-mps 25 --gap-m 40 --lead-speed-mps 25 --mu 0.2 --o-f 0.8333",
     )
     assert code == 0
     assert "OUTSIDE" in out
@@ -188,7 +150,7 @@ def test_envelope_bad_values_exit_2_naming_the_flag(
     }
     args[flag] = value
     argv = ["envelope"] + [item for pair in args.items() for item in pair]
-    code, _, err = _run(capsys, *argv)
+    code, _, err = _run(capsys, argv)
     assert code == 2
     assert fragment in err
 
@@ -199,17 +161,7 @@ def test_envelope_nan_is_rejected_by_the_argument_parser(
     with pytest.raises(SystemExit) as caught:
         _run(
             capsys,
-            "envelope",
-            "--speed-mps",
-            "nan",
-            "--gap-m",
-            "5",
-            "--lead-speed-mps",
-            "1",
-            "--mu",
-            "0.5",
-            "--o-f",
-            "1",
+            "envelope --speed-mps nan --gap-m 5 --lead-speed-mps 1 --mu 0.5 --o-f 1",
         )
     assert caught.value.code == 2
     assert "not a finite number" in capsys.readouterr().err
@@ -220,7 +172,7 @@ def test_bad_config_file_exits_2_naming_the_key(
 ) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text("envelope:\n  rho_lon: 0.4\n")
-    code, _, err = _run(capsys, "--config", str(path), "demo")
+    code, _, err = _run(capsys, ["--config", str(path), "demo"])
     assert code == 2
     assert "unknown key(s) rho_lon" in err
 
@@ -242,14 +194,14 @@ def test_config_file_changes_the_result(capsys: pytest.CaptureFixture[str], tmp_
         "1",
         "--json",
     ]
-    _, default_out, _ = _run(capsys, *base)
-    _, wide_out, _ = _run(capsys, "--config", str(path), *base)
+    _, default_out, _ = _run(capsys, base)
+    _, wide_out, _ = _run(capsys, ["--config", str(path), *base])
     gap = float(_last_json(wide_out)["d_lon_m"]) - float(_last_json(default_out)["d_lon_m"])  # type: ignore[arg-type]
     assert gap == pytest.approx(7.0)
 
 
 def test_demo_lists_every_condition(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "demo", "--json")
+    code, out, _ = _run(capsys, "demo --json")
     assert code == 0
     rows = _last_json(out)["conditions"]
     assert isinstance(rows, list)
@@ -261,7 +213,7 @@ def test_demo_lists_every_condition(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_config_command_prints_the_resolved_tree(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "config", "--json")
+    code, out, _ = _run(capsys, "config --json")
     assert code == 0
     config = _last_json(out)["config"]
     assert isinstance(config, dict)

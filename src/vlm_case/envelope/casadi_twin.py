@@ -8,43 +8,13 @@ evaluation on random states.
 
 from __future__ import annotations
 
-from typing import Any
-
 import casadi as ca
 
 from vlm_case.envelope.envelope import EnvelopeTerms, envelope_terms
+from vlm_case.envelope.ops import MathOps
 from vlm_case.envelope.params import EnvelopeConfig
 
-
-class CasadiOps:
-    """:class:`~vlm_case.envelope.ops.MathOps` on CasADi SX/MX/DM values."""
-
-    def sqrt(self, x: Any) -> Any:
-        return ca.sqrt(x)
-
-    def sin(self, x: Any) -> Any:
-        return ca.sin(x)
-
-    def cos(self, x: Any) -> Any:
-        return ca.cos(x)
-
-    def tan(self, x: Any) -> Any:
-        return ca.tan(x)
-
-    def fabs(self, x: Any) -> Any:
-        return ca.fabs(x)
-
-    def fmax(self, x: Any, y: Any) -> Any:
-        return ca.fmax(x, y)
-
-    def fmin(self, x: Any, y: Any) -> Any:
-        return ca.fmin(x, y)
-
-    def power(self, x: Any, exponent: float) -> Any:
-        return ca.power(x, exponent)
-
-
-CASADI = CasadiOps()
+CASADI = MathOps(ca.sqrt, ca.sin, ca.cos, ca.tan, ca.fabs, ca.fmax, ca.fmin, ca.power)
 """The CasADi backend."""
 
 INPUT_NAMES: tuple[str, ...] = (

@@ -1,60 +1,35 @@
 """The few elementary operations the envelope formulas use, over NumPy or CasADi.
 
-Each envelope formula is written once, against the :class:`MathOps` protocol, and evaluated
-either on NumPy arrays (the monitor, the safety filter, tests) or on CasADi symbols (the MPC).
+Each envelope formula is written once, against the :class:`MathOps` table of operations, and
+evaluated on NumPy arrays (the monitor, the safety filter, tests) or CasADi symbols (the MPC).
 The CasADi twin is therefore the same expression by construction; ``tests/envelope`` checks
 that both backends agree to 1e-9 on random states.
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 
-class MathOps(Protocol):
+@dataclass(frozen=True, slots=True)
+class MathOps:
     """Elementwise maths shared by NumPy arrays and CasADi expressions."""
 
-    def sqrt(self, x: Any) -> Any: ...
-    def sin(self, x: Any) -> Any: ...
-    def cos(self, x: Any) -> Any: ...
-    def tan(self, x: Any) -> Any: ...
-    def fabs(self, x: Any) -> Any: ...
-    def fmax(self, x: Any, y: Any) -> Any: ...
-    def fmin(self, x: Any, y: Any) -> Any: ...
-    def power(self, x: Any, exponent: float) -> Any: ...
+    sqrt: Callable[[Any], Any]
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
+    tan: Callable[[Any], Any]
+    fabs: Callable[[Any], Any]
+    fmax: Callable[[Any, Any], Any]
+    fmin: Callable[[Any, Any], Any]
+    power: Callable[[Any, float], Any]
 
 
-class NumpyOps:
-    """:class:`MathOps` on NumPy arrays (and Python floats)."""
-
-    def sqrt(self, x: Any) -> Any:
-        return np.sqrt(x)
-
-    def sin(self, x: Any) -> Any:
-        return np.sin(x)
-
-    def cos(self, x: Any) -> Any:
-        return np.cos(x)
-
-    def tan(self, x: Any) -> Any:
-        return np.tan(x)
-
-    def fabs(self, x: Any) -> Any:
-        return np.abs(x)
-
-    def fmax(self, x: Any, y: Any) -> Any:
-        return np.maximum(x, y)
-
-    def fmin(self, x: Any, y: Any) -> Any:
-        return np.minimum(x, y)
-
-    def power(self, x: Any, exponent: float) -> Any:
-        return np.power(x, exponent)
-
-
-NUMPY = NumpyOps()
+NUMPY = MathOps(np.sqrt, np.sin, np.cos, np.tan, np.abs, np.maximum, np.minimum, np.power)
 """The NumPy backend, the default of every envelope formula."""
 
 
