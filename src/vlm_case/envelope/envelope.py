@@ -277,21 +277,20 @@ def evaluate_envelope(
     """
     settings = config if config is not None else EnvelopeConfig()
     friction, observability = _theta_arrays(theta)
-    with np.errstate(invalid="ignore"):  # inf gap minus finite d_lon is well defined
-        terms = envelope_terms(
-            lateral_offset_m=state.lateral_offset_m,
-            heading_error_rad=state.heading_error_rad,
-            speed_mps=state.speed_mps,
-            gap_m=state.gap_m,
-            lead_speed_mps=state.lead_speed_mps,
-            lane_width_m=state.lane_width_m,
-            curvature_ahead_1pm=state.curvature_ahead_1pm,
-            accel_mps2=action.accel_mps2,
-            steer_rad=action.steer_rad,
-            friction_coeff=friction,
-            observability=observability,
-            config=settings,
-        )
+    terms = envelope_terms(
+        lateral_offset_m=state.lateral_offset_m,
+        heading_error_rad=state.heading_error_rad,
+        speed_mps=state.speed_mps,
+        gap_m=state.gap_m,
+        lead_speed_mps=state.lead_speed_mps,
+        lane_width_m=state.lane_width_m,
+        curvature_ahead_1pm=state.curvature_ahead_1pm,
+        accel_mps2=action.accel_mps2,
+        steer_rad=action.steer_rad,
+        friction_coeff=friction,
+        observability=observability,
+        config=settings,
+    )
     in_friction = np.asarray(terms.friction_margin_mps2 >= -MEMBERSHIP_TOL)
     in_lon = np.asarray(terms.lon_margin_m >= -MEMBERSHIP_TOL)
     in_lat = np.asarray(
