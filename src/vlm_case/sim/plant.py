@@ -1,0 +1,170 @@
+"""The plant as an object: state, one control period per call, compiled when a C compiler exists.
+
+:class:`Plant` advances the vehicle of :mod:`vlm_case.sim.vehicle` by one control period (held
+command, held road friction) per :meth:`Plant.advance`. The CasADi stepper runs either
+interpreted (CasADi's virtual machine, always available) or compiled to a shared library with
+the system C compiler and cached on disk, which is about 2.5x faster; ``backend="auto"``
+compiles when it can and falls back to the interpreter with a warning when it cannot.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import inspect
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from vlm_case.sim import tyres, vehicle
+from vlm_case.sim.vehicle import (
+    STATE_NAMES,
+    FloatArray,
+    PlantState,
+    VehicleParameters,
+    build_stepper,
+)
+from vlm_case.validation import InvalidInputError, require_in_range
+
+CACHE_ENV = "VLM_CASE_CACHE_DIR"
+"""Environment variable naming the cache directory for compiled plants."""
+
+
+class PlantBackend(enum.StrEnum):
+    """How the stepper runs."""
+
+    AUTO = "auto"
+    COMPILED = "compiled"
+    INTERPRETED = "interpreted"
+
+
+def cache_dir() -> Path:
+    """Where compiled plants are kept (``$VLM_CASE_CACHE_DIR`` or ``~/.cache/vlm-case``)."""
+    configured = os.environ.get(CACHE_ENV)
+    base = Path(configured) if configured else Path.home() / ".cache" / "vlm-case"
+    return base / "plants"
+
+
+def _cache_key(parameters: VehicleParameters, dt_s: float, substeps: int) -> str:
+    digest = hashlib.sha256()
+    for part in (
+        repr(parameters),
+        repr((dt_s, substeps)),
+        ca.__version__,
+        inspect.getsource(vehicle),
+        inspect.getsource(tyres),
+    ):
+        digest.update(part.encode())
+    return digest.hexdigest()[:20]
+
+
+def compile_stepper(function: ca.Function, key: str) -> ca.Function:
+    """Compile ``function`` to a cached shared library and load it (raises OSError if no cc)."""
+    library = cache_dir() / f"plant_{key}.so"
+    if not library.exists():
+        compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+        if compiler is None:
+            raise OSError("no C compiler found (set CC or install gcc)")
+        library.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as scratch:
+            generator = ca.CodeGenerator("plant_step.c", {"with_header": False})
+            generator.add(function)
+            generator.generate(scratch + os.sep)
+            partial = Path(scratch) / library.name
+            subprocess.run(
+                [
+                    compiler,
+                    "-shared",
+                    "-fPIC",
+                    "-O2",
+                    "-o",
+                    str(partial),
+                    str(Path(scratch) / "plant_step.c"),
+                    "-lm",
+                ],
+                check=True,
+                capture_output=True,
+            )
+            # Move next to the target first, then rename: concurrent runs never see half a file.
+            staging = library.with_name(f"{library.name}.{os.getpid()}.tmp")
+            shutil.move(str(partial), str(staging))
+            os.replace(staging, library)
+    return ca.external(function.name(), str(library))
+
+
+class Plant:
+    """The ego vehicle: holds the state and advances it one control period at a time.
+
+    Args:
+        parameters: the vehicle.
+        dt_s: RK4 step (<= 2 ms; 1 ms by default).
+        period_s: the control period one :meth:`advance` covers (a multiple of ``dt_s``).
+        backend: compiled, interpreted, or auto (compiled when a C compiler exists).
+    """
+
+    def __init__(
+        self,
+        parameters: VehicleParameters | None = None,
+        *,
+        dt_s: float = 0.001,
+        period_s: float = 0.05,
+        backend: PlantBackend | str = PlantBackend.AUTO,
+    ) -> None:
+        self.parameters = parameters if parameters is not None else VehicleParameters()
+        require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
+        substeps = round(period_s / dt_s)
+        if substeps < 1 or abs(substeps * dt_s - period_s) > 1e-9:
+            raise InvalidInputError(f"period_s: {period_s} is not a multiple of dt_s {dt_s}")
+        self.dt_s = dt_s
+        self.period_s = period_s
+        stepper = build_stepper(self.parameters, dt_s, substeps)
+        choice = PlantBackend(backend)
+        self.backend = PlantBackend.INTERPRETED
+        if choice is not PlantBackend.INTERPRETED:
+            try:
+                stepper = compile_stepper(stepper, _cache_key(self.parameters, dt_s, substeps))
+                self.backend = PlantBackend.COMPILED
+            except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
+                if choice is PlantBackend.COMPILED:
+                    raise
+                warnings.warn(
+                    f"plant runs interpreted (slower): compiling failed ({error})", stacklevel=2
+                )
+        self._stepper = stepper
+        self._state = np.zeros(len(STATE_NAMES))
+
+    @property
+    def state(self) -> PlantState:
+        """The current state."""
+        return PlantState.from_vector(self._state)
+
+    @property
+    def state_vector(self) -> FloatArray:
+        """The current state as a vector (a copy)."""
+        return self._state.copy()
+
+    def reset(self, state: FloatArray | PlantState) -> None:
+        """Set the state (a vector in :data:`STATE_NAMES` order or a :class:`PlantState`)."""
+        vector = state.to_vector() if isinstance(state, PlantState) else np.asarray(state, float)
+        if vector.shape != (len(STATE_NAMES),) or not np.isfinite(vector).all():
+            raise InvalidInputError(f"plant state must be {len(STATE_NAMES)} finite numbers")
+        self._state = vector.astype(np.float64)
+
+    def advance(self, steer_cmd_rad: float, accel_cmd_mps2: float, friction: float) -> PlantState:
+        """Integrate one control period with the command and road friction held.
+
+        Raises:
+            InvalidInputError: a command or the friction is not finite (never integrated).
+        """
+        if not (np.isfinite(steer_cmd_rad) and np.isfinite(accel_cmd_mps2)):
+            raise InvalidInputError("plant command must be finite")
+        require_in_range("friction", friction, 0.0, 1.5, low_inclusive=False)
+        result = self._stepper(self._state, [steer_cmd_rad, accel_cmd_mps2], friction)
+        self._state = np.asarray(result, dtype=np.float64).ravel()
+        return self.state

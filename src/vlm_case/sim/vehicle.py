@@ -1,0 +1,340 @@
+"""The ego plant: a dynamic single-track model with combined-slip tyres and road friction.
+
+The equations are CommonRoad's single-track drift model (STD: Althoff & Würsching,
+"CommonRoad: Vehicle Models", 2020): body velocity, yaw rate, side slip and two wheel speeds,
+Pacejka combined-slip tyres whose peak is the road friction ``mu``, and static load transfer.
+Unlike the plain single-track model, where mu only scales a linear cornering stiffness and
+cancels out of the limits, here a low mu lowers the force a tyre can reach: a car that carries
+too much speed into a snowy curve slides out, braking and steering share one grip.
+
+Added around those equations (each a parameter):
+
+* first-order actuator lags: acceleration (T = 0.2 s) and steering (T = 0.05 s, rate-limited);
+* the commanded acceleration becomes drive torque (all-wheel drive, 55/45) or brake torque
+  (split by axle load, i.e. electronic brake-force distribution, about 70/30 at -8 m/s^2 on
+  dry; or a fixed split), with traction control on the drive torque and optional ABS;
+* load transfer from the lagged acceleration; slip denominators floored at 3 m/s so RK4 at
+  1 ms is stable from standstill; no reversing (speed and wheel speeds stay >= 0).
+
+Below 0.2 m/s the model blends into the kinematic single-track model as CommonRoad does. The
+plant is integrated with fixed-step RK4 (<= 2 ms): a CasADi function advances a whole control
+period in one call, which is what makes it fast.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from vlm_case.sim.tyres import (
+    TyreParameters,
+    lateral_force_combined,
+    lateral_force_pure,
+    longitudinal_force_combined,
+    longitudinal_force_pure,
+)
+from vlm_case.validation import (
+    ConfigError,
+    require_finite,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+FloatArray = NDArray[np.float64]
+
+STATE_NAMES = (
+    "x_m",
+    "y_m",
+    "steer_rad",
+    "speed_mps",
+    "yaw_rad",
+    "yaw_rate_radps",
+    "slip_angle_rad",
+    "front_wheel_speed_radps",
+    "rear_wheel_speed_radps",
+    "accel_actual_mps2",
+)
+"""Plant state, in order: CommonRoad's nine STD states, then the lagged acceleration."""
+
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParameters:
+    """A mid-size sedan close to the paper's (wheelbase 2.875 m, 4.7 x 1.9 m).
+
+    Mass, inertia and the axle split are those of the project's prototype study; the tyre
+    coefficients are CommonRoad's ADAMS set, with both peak factors set to the road's mu.
+    ``brake_front_share = None`` splits braking by axle load (electronic brake-force
+    distribution); a number fixes the front share.
+    """
+
+    mass_kg: float = 1500.0
+    yaw_inertia_kgm2: float = 2600.0
+    cg_to_front_axle_m: float = 1.30
+    cg_to_rear_axle_m: float = 1.575
+    cg_height_m: float = 0.55
+    length_m: float = 4.7
+    width_m: float = 1.9
+    wheel_radius_m: float = 0.33
+    wheel_inertia_kgm2: float = 1.2
+    drive_front_share: float = 0.55
+    brake_front_share: float | None = None
+    accel_time_constant_s: float = 0.2
+    steer_time_constant_s: float = 0.05
+    steer_rate_max_radps: float = 0.7
+    steer_max_rad: float = 0.5
+    accel_max_mps2: float = 4.0
+    brake_max_mps2: float = 10.0
+    traction_control: bool = True
+    abs_enabled: bool = False
+    traction_slip_threshold: float = 0.08
+    abs_slip_threshold: float = 0.10
+    slip_control_band: float = 0.05
+    slip_speed_floor_mps: float = 3.0
+    kinematic_blend_speed_mps: float = 0.2
+    kinematic_blend_width_mps: float = 0.05
+    tyre: TyreParameters = field(default_factory=TyreParameters)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass_kg",
+            "yaw_inertia_kgm2",
+            "cg_to_front_axle_m",
+            "cg_to_rear_axle_m",
+            "length_m",
+            "width_m",
+            "wheel_radius_m",
+            "wheel_inertia_kgm2",
+            "accel_time_constant_s",
+            "steer_time_constant_s",
+            "steer_rate_max_radps",
+            "steer_max_rad",
+            "accel_max_mps2",
+            "brake_max_mps2",
+            "slip_control_band",
+            "slip_speed_floor_mps",
+            "kinematic_blend_speed_mps",
+            "kinematic_blend_width_mps",
+        ):
+            require_positive(name, getattr(self, name))
+        require_non_negative("cg_height_m", self.cg_height_m)
+        require_in_range("drive_front_share", self.drive_front_share, 0.0, 1.0)
+        if self.brake_front_share is not None:
+            require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
+        require_finite("traction_slip_threshold", self.traction_slip_threshold)
+        require_finite("abs_slip_threshold", self.abs_slip_threshold)
+        for name in ("traction_control", "abs_enabled"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: expected true or false")
+
+    @property
+    def wheelbase_m(self) -> float:
+        """L = l_f + l_r."""
+        return self.cg_to_front_axle_m + self.cg_to_rear_axle_m
+
+
+def _ramp_down(excess: Any, band: float) -> Any:
+    """1 below zero excess, 0 beyond ``band``, linear between (a slip controller's gain)."""
+    return ca.fmin(ca.fmax(1.0 - excess / band, 0.0), 1.0)
+
+
+def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> Any:
+    """Right-hand side dx/dt of the plant (CasADi), for state, command [delta, a] and mu."""
+    x_pos, y_pos, steer, speed, yaw, yaw_rate, beta, omega_f, omega_r, accel = (
+        state[i] for i in range(len(STATE_NAMES))
+    )
+    steer_cmd, accel_cmd = command[0], command[1]
+    lf, lr, wheelbase = p.cg_to_front_axle_m, p.cg_to_rear_axle_m, p.wheelbase_m
+    m, radius = p.mass_kg, p.wheel_radius_m
+    # 1. Actuators: rate-limited first-order steering, first-order acceleration.
+    steer_target = ca.fmin(ca.fmax(steer_cmd, -p.steer_max_rad), p.steer_max_rad)
+    steer_rate = ca.fmin(
+        ca.fmax((steer_target - steer) / p.steer_time_constant_s, -p.steer_rate_max_radps),
+        p.steer_rate_max_radps,
+    )
+    accel_target = ca.fmin(ca.fmax(accel_cmd, -p.brake_max_mps2), p.accel_max_mps2)
+    accel_rate = (accel_target - accel) / p.accel_time_constant_s
+    # 2. Slip angles and longitudinal slips (denominators floored for low speeds).
+    moving = speed > 0.5 * p.kinematic_blend_speed_mps
+    safe_speed = ca.fmax(speed, 0.5 * p.kinematic_blend_speed_mps)
+    lateral = speed * ca.sin(beta)
+    forward = safe_speed * ca.cos(beta)
+    alpha_f = ca.if_else(moving, ca.atan((lateral + yaw_rate * lf) / forward) - steer, 0.0)
+    alpha_r = ca.if_else(moving, ca.atan((lateral - yaw_rate * lr) / forward), 0.0)
+    wheel_speed_f = ca.fmax(
+        0.0, speed * ca.cos(beta) * ca.cos(steer) + (lateral + lf * yaw_rate) * ca.sin(steer)
+    )
+    wheel_speed_r = ca.fmax(0.0, speed * ca.cos(beta))
+    slip_f = 1.0 - radius * omega_f / ca.fmax(wheel_speed_f, p.slip_speed_floor_mps)
+    slip_r = 1.0 - radius * omega_r / ca.fmax(wheel_speed_r, p.slip_speed_floor_mps)
+    # 3. Static load transfer from the lagged acceleration.
+    load_f = m * (-accel * p.cg_height_m + GRAVITY_MPS2 * lr) / wheelbase
+    load_r = m * (accel * p.cg_height_m + GRAVITY_MPS2 * lf) / wheelbase
+    # 4. Combined-slip tyre forces with the road friction as peak factor.
+    tyre = p.tyre
+    fx0_f = longitudinal_force_pure(slip_f, load_f, friction, tyre)
+    fx0_r = longitudinal_force_pure(slip_r, load_r, friction, tyre)
+    fy0_f = lateral_force_pure(alpha_f, load_f, friction, tyre)
+    fy0_r = lateral_force_pure(alpha_r, load_r, friction, tyre)
+    fx_f = longitudinal_force_combined(slip_f, alpha_f, fx0_f, tyre)
+    fx_r = longitudinal_force_combined(slip_r, alpha_r, fx0_r, tyre)
+    fy_f = lateral_force_combined(slip_f, alpha_f, friction, load_f, fy0_f, tyre)
+    fy_r = lateral_force_combined(slip_r, alpha_r, friction, load_r, fy0_r, tyre)
+    # 5. Wheel torques: drive (with traction control) or brake (with optional ABS).
+    total_torque = m * radius * accel
+    drive = ca.fmax(total_torque, 0.0)
+    brake = ca.fmin(total_torque, 0.0)
+    drive_f, drive_r = p.drive_front_share * drive, (1.0 - p.drive_front_share) * drive
+    # Brake split: fixed, or (default) in proportion to the axle loads, as electronic
+    # brake-force distribution does (about 70/30 at -8 m/s^2 on dry, 59/41 at -2 on snow).
+    front_share = (
+        p.brake_front_share if p.brake_front_share is not None else load_f / (m * GRAVITY_MPS2)
+    )
+    brake_f, brake_r = front_share * brake, (1.0 - front_share) * brake
+    if p.traction_control:
+        drive_f = drive_f * _ramp_down(-slip_f - p.traction_slip_threshold, p.slip_control_band)
+        drive_r = drive_r * _ramp_down(-slip_r - p.traction_slip_threshold, p.slip_control_band)
+    if p.abs_enabled:
+        brake_f = brake_f * _ramp_down(slip_f - p.abs_slip_threshold, p.slip_control_band)
+        brake_r = brake_r * _ramp_down(slip_r - p.abs_slip_threshold, p.slip_control_band)
+    # 6. Body and wheel dynamics (CommonRoad STD); a locked wheel cannot turn backwards.
+    speed_rate = (
+        -fy_f * ca.sin(steer - beta)
+        + fy_r * ca.sin(beta)
+        + fx_r * ca.cos(beta)
+        + fx_f * ca.cos(steer - beta)
+    ) / m
+    yaw_accel = (fy_f * ca.cos(steer) * lf - fy_r * lr + fx_f * ca.sin(steer) * lf) / (
+        p.yaw_inertia_kgm2
+    )
+    beta_rate = ca.if_else(
+        moving,
+        -yaw_rate
+        + (
+            fy_f * ca.cos(steer - beta)
+            + fy_r * ca.cos(beta)
+            - fx_r * ca.sin(beta)
+            + fx_f * ca.sin(steer - beta)
+        )
+        / (m * safe_speed),
+        0.0,
+    )
+    omega_f_rate = (-radius * fx_f + brake_f + drive_f) / p.wheel_inertia_kgm2
+    omega_r_rate = (-radius * fx_r + brake_r + drive_r) / p.wheel_inertia_kgm2
+    omega_f_rate = ca.if_else(omega_f <= 0.0, ca.fmax(omega_f_rate, 0.0), omega_f_rate)
+    omega_r_rate = ca.if_else(omega_r <= 0.0, ca.fmax(omega_r_rate, 0.0), omega_r_rate)
+    # 7. Kinematic single-track model for (near) standstill, blended in as CommonRoad does.
+    kin_beta_rate = (lr * steer_rate) / (
+        wheelbase * ca.cos(steer) ** 2 * (1.0 + (ca.tan(steer) ** 2 * lr / wheelbase) ** 2)
+    )
+    kin_yaw_accel = (
+        accel * ca.cos(beta) * ca.tan(steer)
+        - speed * ca.sin(beta) * kin_beta_rate * ca.tan(steer)
+        + speed * ca.cos(beta) * steer_rate / ca.cos(steer) ** 2
+    ) / wheelbase
+    kin_yaw_rate = speed * ca.cos(ca.atan(ca.tan(steer) * lr / wheelbase)) * ca.tan(steer)
+    kin_yaw_rate = kin_yaw_rate / wheelbase
+    kin_omega_f_rate = (wheel_speed_f / radius - omega_f) / 0.02
+    kin_omega_r_rate = (wheel_speed_r / radius - omega_r) / 0.02
+    weight = 0.5 * (
+        ca.tanh((speed - p.kinematic_blend_speed_mps) / p.kinematic_blend_width_mps) + 1.0
+    )
+    kin_accel = ca.if_else(ca.logic_and(speed <= 0.0, accel < 0.0), 0.0, accel)
+
+    def blend(dynamic: Any, kinematic: Any) -> Any:
+        return weight * dynamic + (1.0 - weight) * kinematic
+
+    return ca.vertcat(
+        speed * ca.cos(beta + yaw),
+        speed * ca.sin(beta + yaw),
+        steer_rate,
+        blend(speed_rate, kin_accel),
+        blend(yaw_rate, kin_yaw_rate),
+        blend(yaw_accel, kin_yaw_accel),
+        blend(beta_rate, kin_beta_rate),
+        blend(omega_f_rate, kin_omega_f_rate),
+        blend(omega_r_rate, kin_omega_r_rate),
+        accel_rate,
+    )
+
+
+def _clamp_state(state: Any) -> Any:
+    """No reversing: speed and wheel speeds stay >= 0 after each integration step."""
+    parts = [state[i] for i in range(len(STATE_NAMES))]
+    for index in (3, 7, 8):
+        parts[index] = ca.fmax(parts[index], 0.0)
+    return ca.vertcat(*parts)
+
+
+def build_stepper(p: VehicleParameters, dt_s: float, substeps: int) -> ca.Function:
+    """A CasADi function advancing the plant by ``substeps`` RK4 steps of ``dt_s``.
+
+    Inputs (state[10], command[2], friction); output the next state. Command and friction
+    are held over the whole call (one control period).
+    """
+    require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
+    if substeps < 1:
+        raise ConfigError("substeps: must be >= 1")
+    state = ca.SX.sym("state", len(STATE_NAMES))
+    command = ca.SX.sym("command", 2)
+    friction = ca.SX.sym("friction")
+    rhs = ca.Function("rhs", [state, command, friction], [dynamics(state, command, friction, p)])
+    k1 = rhs(state, command, friction)
+    k2 = rhs(state + 0.5 * dt_s * k1, command, friction)
+    k3 = rhs(state + 0.5 * dt_s * k2, command, friction)
+    k4 = rhs(state + dt_s * k3, command, friction)
+    next_state = _clamp_state(state + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    one_step = ca.Function("rk4", [state, command, friction], [next_state])
+    many = one_step.fold(substeps) if substeps > 1 else one_step
+    x0 = ca.MX.sym("x0", len(STATE_NAMES))
+    u0 = ca.MX.sym("u0", 2)
+    mu0 = ca.MX.sym("mu0")
+    if substeps > 1:
+        result = many(x0, ca.repmat(u0, 1, substeps), ca.repmat(mu0, 1, substeps))
+    else:
+        result = many(x0, u0, mu0)
+    return ca.Function(
+        "plant_step", [x0, u0, mu0], [result], ["state", "command", "friction"], ["next_state"]
+    )
+
+
+def initial_state(
+    p: VehicleParameters, *, x_m: float, y_m: float, yaw_rad: float, speed_mps: float = 0.0
+) -> FloatArray:
+    """A straight-ahead state with rolling wheels at ``speed_mps``."""
+    state = np.zeros(len(STATE_NAMES))
+    state[0], state[1], state[3], state[4] = x_m, y_m, speed_mps, yaw_rad
+    state[7] = state[8] = speed_mps / p.wheel_radius_m
+    return state
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """A readable view of one plant state vector."""
+
+    x_m: float
+    y_m: float
+    steer_rad: float
+    speed_mps: float
+    yaw_rad: float
+    yaw_rate_radps: float
+    slip_angle_rad: float
+    front_wheel_speed_radps: float
+    rear_wheel_speed_radps: float
+    accel_actual_mps2: float
+
+    @classmethod
+    def from_vector(cls, vector: FloatArray) -> PlantState:
+        """Name the entries of a state vector."""
+        return cls(*(float(value) for value in vector))
+
+    def to_vector(self) -> FloatArray:
+        """The state vector, in :data:`STATE_NAMES` order."""
+        return np.array([getattr(self, f.name) for f in dataclasses.fields(self)])
