@@ -56,7 +56,7 @@ def _cache_key(parameters: VehicleParameters, dt_s: float, substeps: int) -> str
     for part in (
         repr(parameters),
         repr((dt_s, substeps)),
-        ca.__version__,
+        str(getattr(ca, "__version__", "unknown")),
         inspect.getsource(vehicle),
         inspect.getsource(tyres),
     ):

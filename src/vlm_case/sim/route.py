@@ -53,7 +53,9 @@ def _wrap(angle: FloatArray | float) -> FloatArray | float:
     return -((-np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi)
 
 
-def _arc_offset(curvature: FloatArray | float, distance: FloatArray | float) -> tuple:
+def _arc_offset(
+    curvature: FloatArray | float, distance: FloatArray | float
+) -> tuple[FloatArray, FloatArray]:
     """Displacement (along, across) after ``distance`` on an arc of ``curvature``."""
     k = np.asarray(curvature, dtype=np.float64)
     d = np.asarray(distance, dtype=np.float64)
@@ -143,7 +145,7 @@ class Route:
 
     def _index(self, s_m: FloatArray | float) -> NDArray[np.intp]:
         raw = np.floor((np.asarray(s_m, dtype=np.float64) - self.s_m[0]) / self.spacing_m)
-        return np.clip(raw, 0, len(self.s_m) - 2).astype(np.intp)
+        return np.asarray(np.clip(raw, 0, len(self.s_m) - 2), dtype=np.intp)
 
     def position_at(self, s_m: FloatArray | float) -> tuple[FloatArray, FloatArray]:
         """Centreline position (x, y) at course arc length ``s_m`` (exact on arcs)."""
@@ -165,11 +167,11 @@ class Route:
 
     def curvature_at(self, s_m: FloatArray | float) -> FloatArray:
         """Curvature at ``s_m`` (linear between samples)."""
-        return np.interp(s_m, self.s_m, self.curvature_1pm)
+        return np.asarray(np.interp(s_m, self.s_m, self.curvature_1pm), dtype=np.float64)
 
     def lane_width_at(self, s_m: FloatArray | float) -> FloatArray:
         """Lane width at ``s_m``."""
-        return np.interp(s_m, self.s_m, self.lane_width_m)
+        return np.asarray(np.interp(s_m, self.s_m, self.lane_width_m), dtype=np.float64)
 
     def max_abs_curvature_ahead(self, s_m: float, horizon_m: float) -> float:
         """Largest |curvature| over [s, s + horizon] (the preview for shared-budget braking)."""
@@ -201,7 +203,7 @@ class Route:
         for _ in range(8):
             along, across = self._local_projection(index, x_m, y_m)
             # Use the arc of the sample just behind the foot point, as position_at does.
-            step = math.floor(along / self.spacing_m)
+            step = math.floor(along / self.spacing_m + 1e-9)  # a foot on a sample stays put
             target = min(max(index + step, 0), last)
             if target == index:
                 break
@@ -244,7 +246,12 @@ def route_from_samples(
     if run_up_m < 0.0 or extension_m < 0.0:
         raise RouteError("run_up_m and extension_m must be >= 0")
     s = np.asarray(samples["s_m"], dtype=np.float64)
-    spacing = float(s[1] - s[0])
+    steps = np.diff(s)
+    if s.size < 3 or not np.isfinite(s).all():
+        raise RouteError(f"route {name}: s_m needs at least 3 finite samples")
+    spacing = float(steps[0])
+    if spacing <= 0.0 or not np.allclose(steps, spacing, rtol=0.0, atol=1e-6):
+        raise RouteError(f"route {name}: s_m must increase in uniform steps")
     heading = np.unwrap(np.asarray(samples["heading_rad"], dtype=np.float64))
     x, y = (np.asarray(samples[c], dtype=np.float64) for c in ("x_m", "y_m"))
     before = np.arange(round(run_up_m / spacing), 0, -1) * spacing
@@ -260,7 +267,7 @@ def route_from_samples(
         "lane_width_m": [np.full(before.size, width[0]), width, np.full(after.size, width[-1])],
     }
     joined = {key: np.concatenate(parts) for key, parts in columns.items()}
-    course_s = np.arange(joined["x_m"].size) * spacing
+    course_s = np.arange(joined["x_m"].size, dtype=np.float64) * spacing
     start = before.size * spacing
     return Route(
         name=name,

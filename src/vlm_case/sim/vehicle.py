@@ -12,7 +12,8 @@ Added around those equations (each a parameter):
 * first-order actuator lags: acceleration (T = 0.2 s) and steering (T = 0.05 s, rate-limited);
 * the commanded acceleration becomes drive torque (all-wheel drive, 55/45) or brake torque
   (split by axle load, i.e. electronic brake-force distribution, about 70/30 at -8 m/s^2 on
-  dry; or a fixed split), with traction control on the drive torque and optional ABS;
+  dry; or a fixed split), with traction control on the drive torque and an optional,
+  idealised ABS that releases the brake past the peak of the force-slip curve;
 * load transfer from the lagged acceleration; slip denominators floored at 3 m/s so RK4 at
   1 ms is stable from standstill; no reversing (speed and wheel speeds stay >= 0).
 
@@ -24,6 +25,7 @@ period in one call, which is what makes it fast.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,7 +97,7 @@ class VehicleParameters:
     traction_control: bool = True
     abs_enabled: bool = False
     traction_slip_threshold: float = 0.08
-    abs_slip_threshold: float = 0.10
+    abs_peak_fraction: float = 1.0
     slip_control_band: float = 0.05
     slip_speed_floor_mps: float = 3.0
     kinematic_blend_speed_mps: float = 0.2
@@ -129,7 +131,7 @@ class VehicleParameters:
         if self.brake_front_share is not None:
             require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
         require_finite("traction_slip_threshold", self.traction_slip_threshold)
-        require_finite("abs_slip_threshold", self.abs_slip_threshold)
+        require_positive("abs_peak_fraction", self.abs_peak_fraction)
         for name in ("traction_control", "abs_enabled"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected true or false")
@@ -140,14 +142,30 @@ class VehicleParameters:
         return self.cg_to_front_axle_m + self.cg_to_rear_axle_m
 
 
-def _ramp_down(excess: Any, band: float) -> Any:
+def peak_slip(friction: Any, tyre: TyreParameters) -> Any:
+    """Longitudinal slip at which the pure-slip force peaks, for road friction ``friction``.
+
+    The peak is where C atan(B k - E (B k - atan(B k))) = pi / 2. With B = K / (C D),
+    K = p_kx1 F_z and D = mu F_z, the load cancels: k_peak = x* C mu / p_kx1, where x*
+    solves x - E (x - atan x) = tan(pi / (2 C)).
+    """
+    target = math.tan(math.pi / (2.0 * tyre.p_cx1))
+    low, high = 0.0, 100.0
+    for _ in range(80):  # bisection: the left side increases monotonically in x
+        middle = 0.5 * (low + high)
+        value = middle - tyre.p_ex1 * (middle - math.atan(middle))
+        low, high = (middle, high) if value < target else (low, middle)
+    return 0.5 * (low + high) * tyre.p_cx1 * friction / tyre.p_kx1
+
+
+def _ramp_down(excess: Any, band: Any) -> Any:
     """1 below zero excess, 0 beyond ``band``, linear between (a slip controller's gain)."""
     return ca.fmin(ca.fmax(1.0 - excess / band, 0.0), 1.0)
 
 
 def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> Any:
     """Right-hand side dx/dt of the plant (CasADi), for state, command [delta, a] and mu."""
-    x_pos, y_pos, steer, speed, yaw, yaw_rate, beta, omega_f, omega_r, accel = (
+    _, _, steer, speed, yaw, yaw_rate, beta, omega_f, omega_r, accel = (
         state[i] for i in range(len(STATE_NAMES))
     )
     steer_cmd, accel_cmd = command[0], command[1]
@@ -202,8 +220,12 @@ def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> A
         drive_f = drive_f * _ramp_down(-slip_f - p.traction_slip_threshold, p.slip_control_band)
         drive_r = drive_r * _ramp_down(-slip_r - p.traction_slip_threshold, p.slip_control_band)
     if p.abs_enabled:
-        brake_f = brake_f * _ramp_down(slip_f - p.abs_slip_threshold, p.slip_control_band)
-        brake_r = brake_r * _ramp_down(slip_r - p.abs_slip_threshold, p.slip_control_band)
+        # An idealised ABS: brake torque is released as the slip passes the peak of the
+        # road's force-slip curve (which moves with mu, since the slip stiffness does not).
+        threshold = p.abs_peak_fraction * peak_slip(friction, tyre)
+        band = 0.5 * threshold
+        brake_f = brake_f * _ramp_down(slip_f - threshold, band)
+        brake_r = brake_r * _ramp_down(slip_r - threshold, band)
     # 6. Body and wheel dynamics (CommonRoad STD); a locked wheel cannot turn backwards.
     speed_rate = (
         -fy_f * ca.sin(steer - beta)

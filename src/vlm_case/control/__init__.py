@@ -1,0 +1,1 @@
+"""Controllers: the reference pure-pursuit controller (the MPCs arrive with their issue)."""

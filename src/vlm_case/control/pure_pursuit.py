@@ -1,0 +1,80 @@
+"""A reference controller: pure-pursuit steering and a PI speed loop.
+
+It drives the simulator's tests until the MPCs exist, and stays useful as a plain baseline
+that the safety filter can wrap. Steering follows Coulter's pure pursuit: aim at the lane
+centre a look-ahead distance ahead and steer onto the circle through it,
+``delta = atan(2 L sin(alpha) / l_d)``. Speed is a PI loop on the target speed, clipped to
+the actuator range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vlm_case.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class PurePursuitParameters:
+    """Gains and limits of the reference controller."""
+
+    wheelbase_m: float = 2.875
+    lookahead_time_s: float = 0.8
+    min_lookahead_m: float = 5.0
+    speed_gain_per_s: float = 1.0
+    speed_integral_gain_per_s2: float = 0.1
+    accel_min_mps2: float = -8.0
+    accel_max_mps2: float = 3.0
+    steer_max_rad: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase_m", "lookahead_time_s", "min_lookahead_m", "steer_max_rad"):
+            require_positive(name, getattr(self, name))
+        require_non_negative("speed_gain_per_s", self.speed_gain_per_s)
+        require_non_negative("speed_integral_gain_per_s2", self.speed_integral_gain_per_s2)
+        require_positive("accel_max_mps2", self.accel_max_mps2)
+        require_positive("-accel_min_mps2", -self.accel_min_mps2)
+
+
+def lookahead_m(speed_mps: float, p: PurePursuitParameters) -> float:
+    """Look-ahead distance l_d = max(l_min, t_la v)."""
+    return max(p.min_lookahead_m, p.lookahead_time_s * speed_mps)
+
+
+def pure_pursuit_steer_rad(
+    x_m: float,
+    y_m: float,
+    yaw_rad: float,
+    target_x_m: float,
+    target_y_m: float,
+    p: PurePursuitParameters,
+) -> float:
+    """Steering angle that puts the rear-axle circle through the target point."""
+    dx, dy = target_x_m - x_m, target_y_m - y_m
+    distance = math.hypot(dx, dy)
+    if distance < 1e-6:
+        return 0.0
+    alpha = math.atan2(dy, dx) - yaw_rad
+    steer = math.atan2(2.0 * p.wheelbase_m * math.sin(alpha), distance)
+    return max(-p.steer_max_rad, min(p.steer_max_rad, steer))
+
+
+class SpeedPI:
+    """PI speed loop with anti-windup (the integral freezes while the output saturates)."""
+
+    def __init__(self, p: PurePursuitParameters, period_s: float) -> None:
+        self._p = p
+        self._period_s = period_s
+        self._integral = 0.0
+
+    def accel_mps2(self, target_speed_mps: float, speed_mps: float) -> float:
+        """Acceleration command for one control period."""
+        error = target_speed_mps - speed_mps
+        raw = self._p.speed_gain_per_s * error + self._p.speed_integral_gain_per_s2 * (
+            self._integral + error * self._period_s
+        )
+        command = max(self._p.accel_min_mps2, min(self._p.accel_max_mps2, raw))
+        if command == raw:
+            self._integral += error * self._period_s
+        return command
