@@ -10,9 +10,21 @@ the actuator range.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
+from typing import Protocol
 
+import numpy as np
+
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
 from vlm_case.validation import require_non_negative, require_positive
+
+
+class PositionSource(Protocol):
+    """Anything that gives the lane-centre position at an arc length (e.g. a Route)."""
+
+    def position_at(self, s_m: float) -> tuple[np.typing.NDArray[np.float64], ...]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,3 +90,63 @@ class SpeedPI:
         if command == raw:
             self._integral += error * self._period_s
         return command
+
+
+class PurePursuitController:
+    """The reference controller: pure pursuit on the lane centre, PI on speed, gap keeping.
+
+    With a lead, the speed target drops to hold a time gap: ``v_ref = min(v_target,
+    v_lead + k_gap (gap - d_0 - t_h v))``. It ignores theta: it is the kind of controller the
+    safety filter exists to wrap.
+    """
+
+    name = "pure-pursuit"
+
+    def __init__(
+        self,
+        route: PositionSource,
+        parameters: PurePursuitParameters | None = None,
+        *,
+        period_s: float = 0.05,
+        standstill_gap_m: float = 5.0,
+        time_gap_s: float = 1.5,
+        gap_gain_per_s: float = 0.3,
+    ) -> None:
+        self._route = route
+        self._p = parameters if parameters is not None else PurePursuitParameters()
+        self._period_s = period_s
+        self._standstill_gap_m = standstill_gap_m
+        self._time_gap_s = time_gap_s
+        self._gap_gain_per_s = gap_gain_per_s
+        self._speed = SpeedPI(self._p, period_s)
+
+    def reset(self) -> None:
+        """Clear the speed loop's integral."""
+        self._speed = SpeedPI(self._p, self._period_s)
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        """Steer at the look-ahead point; track the (gap-limited) speed target."""
+        del theta
+        start = time.perf_counter()
+        ahead = observation.s_m + lookahead_m(observation.speed_mps, self._p)
+        target_x, target_y = self._route.position_at(ahead)
+        steer = pure_pursuit_steer_rad(
+            observation.x_m,
+            observation.y_m,
+            observation.yaw_rad,
+            float(target_x),
+            float(target_y),
+            self._p,
+        )
+        speed_ref = observation.target_speed_mps
+        if observation.lead_valid:
+            desired = self._standstill_gap_m + self._time_gap_s * observation.speed_mps
+            follow = observation.lead_speed_mps + self._gap_gain_per_s * (
+                observation.gap_m - desired
+            )
+            speed_ref = max(0.0, min(speed_ref, follow))
+        accel = self._speed.accel_mps2(speed_ref, observation.speed_mps)
+        if observation.lead_valid and observation.gap_m < self._standstill_gap_m:
+            accel = self._p.accel_min_mps2
+        diagnostics = ControlDiagnostics(solve_time_s=time.perf_counter() - start)
+        return ControlOutput(accel_mps2=accel, steer_rad=steer, diagnostics=diagnostics)

@@ -1,0 +1,1 @@
+"""The closed loop: simulator, context, envelope and controller composed into episodes."""

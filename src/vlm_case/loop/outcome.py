@@ -1,0 +1,61 @@
+"""Outcome labels and the termination rules of SPEC §5 (one label per run)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+
+class Outcome(enum.StrEnum):
+    """How a run ended."""
+
+    SUCCESS = "success"
+    LANE_DEPARTURE = "lane_departure"
+    HEADING_ERROR = "heading_error"
+    UNSAFE_STOP = "unsafe_stop"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    CONTROLLER_FAULT = "controller_fault"
+
+
+HEADING_LIMIT_RAD = 0.5
+"""|e_psi| beyond this is a spin or loss of control."""
+
+AT_REST_MPS = 0.05
+"""Speeds below this count as standing still."""
+
+
+@dataclass(frozen=True, slots=True)
+class StepFacts:
+    """What the termination rules look at after one control period."""
+
+    footprint_clearance_m: float
+    heading_error_rad: float
+    gap_m: float
+    ego_speed_mps: float
+    lead_speed_mps: float
+    lead_stopping: bool
+    route_completed: bool
+
+
+def classify_step(facts: StepFacts, standstill_gap_m: float) -> Outcome | None:
+    """The outcome this step ends the run with, or None to continue.
+
+    Order matters where two rules fire at once: a collision outranks a lane departure
+    (the gap closed), which outranks a heading error (the car was already off the lane).
+    """
+    if math.isfinite(facts.gap_m) and facts.gap_m <= 0.0:
+        return Outcome.COLLISION
+    if facts.footprint_clearance_m < 0.0:
+        return Outcome.LANE_DEPARTURE
+    if abs(facts.heading_error_rad) > HEADING_LIMIT_RAD:
+        return Outcome.HEADING_ERROR
+    at_rest = facts.ego_speed_mps < AT_REST_MPS
+    if at_rest and math.isfinite(facts.gap_m) and facts.gap_m < standstill_gap_m:
+        return Outcome.UNSAFE_STOP
+    if facts.lead_stopping and at_rest and facts.lead_speed_mps < AT_REST_MPS:
+        return Outcome.SUCCESS  # stopped behind the stopped lead with gap >= d_stop
+    if facts.route_completed:
+        return Outcome.SUCCESS
+    return None

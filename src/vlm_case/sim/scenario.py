@@ -1,0 +1,124 @@
+"""The paper's scenarios: a town, a condition and a swept speed (SPEC §6).
+
+No-lead N1-N3 sweep the ego's target speed; constant-lead L1-L5 and lead-braking C1-C3 sweep
+the lead's speed while the ego targets 60 km/h on Town03 and 90 km/h on Town04. Road
+friction is the condition's surface through the friction table (the physical truth the VLM
+should recover), uniform along the course unless a profile is given.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+from vlm_case.context.conditions import get_condition
+from vlm_case.context.labels import SceneContext
+from vlm_case.context.mapping import MappingConfig
+from vlm_case.sim.friction import FrictionProfile
+from vlm_case.sim.lead import LeadParameters, LeadProfile
+from vlm_case.validation import InvalidInputError, require_positive
+
+KPH = 1.0 / 3.6
+
+TOWN_SPEEDS_KPH: dict[str, tuple[float, ...]] = {
+    "town03": (40.0, 50.0, 60.0),
+    "town04": (70.0, 80.0, 90.0),
+}
+"""The speeds swept on each town."""
+
+EGO_TARGET_WITH_LEAD_KPH: dict[str, float] = {"town03": 60.0, "town04": 90.0}
+"""The ego's target speed in the constant-lead and lead-braking groups."""
+
+
+class ScenarioGroup(enum.StrEnum):
+    """The paper's three experiment groups."""
+
+    NO_LEAD = "no_lead"
+    CONSTANT_LEAD = "constant_lead"
+    LEAD_BRAKING = "lead_braking"
+
+
+_GROUP_BY_PREFIX = {
+    "N": ScenarioGroup.NO_LEAD,
+    "L": ScenarioGroup.CONSTANT_LEAD,
+    "C": ScenarioGroup.LEAD_BRAKING,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One scenario: where, under which condition, how fast, with which lead.
+
+    Attributes:
+        town: ``"town03"`` or ``"town04"``.
+        condition_id: N1-N3, L1-L5 or C1-C3.
+        context: the condition's true scene context.
+        group: the experiment group.
+        target_speed_mps: the ego's target speed.
+        lead: the lead's profile, or None without a lead.
+        friction: road friction along the course.
+    """
+
+    town: str
+    condition_id: str
+    context: SceneContext
+    group: ScenarioGroup
+    target_speed_mps: float
+    lead: LeadParameters | None
+    friction: FrictionProfile = field(default_factory=lambda: FrictionProfile.uniform(0.8))
+
+    def __post_init__(self) -> None:
+        require_positive("target_speed_mps", self.target_speed_mps)
+
+    @property
+    def scenario_id(self) -> str:
+        """A stable id, e.g. ``town04-C3-90``."""
+        swept = self.lead.speed_mps if self.lead is not None else self.target_speed_mps
+        return f"{self.town}-{self.condition_id}-{round(swept / KPH)}"
+
+
+def make_scenario(
+    town: str,
+    condition_id: str,
+    speed_kph: float,
+    mapping: MappingConfig | None = None,
+) -> Scenario:
+    """Build a scenario; ``speed_kph`` is the ego target (N) or the lead speed (L, C).
+
+    Raises:
+        InvalidInputError: unknown town or condition, or a non-positive speed.
+    """
+    key = town.lower()
+    if key not in TOWN_SPEEDS_KPH:
+        raise InvalidInputError(f"unknown town {town!r}; known: {', '.join(TOWN_SPEEDS_KPH)}")
+    try:
+        condition = get_condition(condition_id)
+    except ValueError as error:
+        raise InvalidInputError(str(error)) from None
+    if not speed_kph > 0.0:
+        raise InvalidInputError(f"speed_kph: must be > 0, got {speed_kph!r}")
+    tables = mapping if mapping is not None else MappingConfig()
+    friction = FrictionProfile.uniform(tables.friction.lookup(condition.context.road_surface))
+    group = _GROUP_BY_PREFIX[condition.condition_id[0]]
+    if group is ScenarioGroup.NO_LEAD:
+        return Scenario(key, condition.condition_id, condition.context, group,
+                        speed_kph * KPH, None, friction)
+    profile = (
+        LeadProfile.BRAKE_TO_STOP if group is ScenarioGroup.LEAD_BRAKING
+        else LeadProfile.CONSTANT_SPEED
+    )
+    lead = LeadParameters(profile=profile, speed_mps=speed_kph * KPH)
+    target = EGO_TARGET_WITH_LEAD_KPH[key] * KPH
+    return Scenario(key, condition.condition_id, condition.context, group, target, lead, friction)
+
+
+def paper_scenarios(mapping: MappingConfig | None = None) -> list[Scenario]:
+    """The paper's 66 scenarios (18 no-lead, 30 constant-lead, 18 lead-braking)."""
+    groups = (("N1", "N2", "N3"), ("L1", "L2", "L3", "L4", "L5"), ("C1", "C2", "C3"))
+    return [
+        make_scenario(town, condition, speed, mapping)
+        for conditions in groups
+        for condition in conditions
+        for town, speeds in TOWN_SPEEDS_KPH.items()
+        for speed in speeds
+    ]
