@@ -14,6 +14,8 @@ import yaml
 
 from vlm_case.context.mapping import MappingConfig
 from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.loop.episode import EpisodeConfig
+from vlm_case.sim.vehicle import VehicleParameters
 from vlm_case.validation import from_mapping, load_yaml_mapping, to_plain
 
 
@@ -24,10 +26,14 @@ class VlmCaseConfig:
     Attributes:
         mapping: the context-to-parameter tables of Phi (SPEC §2).
         envelope: the safety-envelope parameters (SPEC §3).
+        vehicle: the ego plant (SPEC §5).
+        episode: the closed-loop settings (SPEC §5).
     """
 
     mapping: MappingConfig = field(default_factory=MappingConfig)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
 
 
 def load_config(path: Path | None = None) -> VlmCaseConfig:

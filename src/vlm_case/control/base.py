@@ -1,4 +1,5 @@
-"""One interface for everything that drives: observation and theta in, action and diagnostics out."""
+"""One interface for everything that drives: observation and theta in, action and diagnostics
+out."""
 
 from __future__ import annotations
 

@@ -3,12 +3,11 @@
 The simulator clock drives everything, so a run is the same for a seed on any machine. Each
 control period the loop reads the context source (refreshed every ``context_period_s``),
 maps it to theta, builds the observation (with the seed's sensor noise), asks the controller
-for an action, checks it, advances the plant and the lead, and applies the termination rules:
+for an action, checks it, applies the termination rules and advances the plant and the lead:
 
-    context = source.context_at(t)          theta = to_parameters(context)
+    observation, theta = loop.observe()          # context -> theta, pose, lead, preview
     output = controller.act(observation, theta)
-    plant.advance(output.steer_rad, output.accel_mps2, mu_true(s))
-    outcome = classify_step(...)
+    outcome = loop.apply(output)                 # record, classify, plant.advance(...)
 """
 
 from __future__ import annotations
@@ -20,7 +19,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.context.mapping import MappingConfig, most_conservative_parameters, to_parameters
+from vlm_case.context.mapping import (
+    EnvelopeParameters,
+    MappingConfig,
+    most_conservative_parameters,
+    to_parameters,
+)
 from vlm_case.context.sources import ContextSource, OracleContextSource
 from vlm_case.control.base import Controller, ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
@@ -73,11 +77,25 @@ class EpisodeConfig:
     speed_noise_mps: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("control_period_s", "plant_dt_s", "context_period_s", "preview_horizon_m",
-                     "preview_step_m", "timeout_factor"):
+        for name in (
+            "control_period_s",
+            "plant_dt_s",
+            "context_period_s",
+            "preview_horizon_m",
+            "preview_step_m",
+            "timeout_factor",
+        ):
             require_positive(name, getattr(self, name))
-        for name in ("start_s_m", "start_gap_m", "offset_jitter_m", "spacing_jitter_m",
-                     "gap_noise_m", "offset_noise_m", "heading_noise_rad", "speed_noise_mps"):
+        for name in (
+            "start_s_m",
+            "start_gap_m",
+            "offset_jitter_m",
+            "spacing_jitter_m",
+            "gap_noise_m",
+            "offset_noise_m",
+            "heading_noise_rad",
+            "speed_noise_mps",
+        ):
             require_non_negative(name, getattr(self, name))
 
 
@@ -124,11 +142,32 @@ class EpisodeResult:
 
 
 LOG_COLUMNS = (
-    "time_s", "s_m", "x_m", "y_m", "yaw_rad", "lateral_offset_m", "heading_error_rad",
-    "speed_mps", "gap_m", "relative_speed_mps", "ttc_s", "mu_true", "mu_used", "o_f_used",
-    "accel_cmd_mps2", "steer_cmd_rad", "accel_applied_mps2", "steer_applied_rad",
-    "friction_usage", "footprint_clearance_m", "lead_s_m", "lead_speed_mps",
-    "solve_time_s", "iterations", "slack_used", "fallback",
+    "time_s",
+    "s_m",
+    "x_m",
+    "y_m",
+    "yaw_rad",
+    "lateral_offset_m",
+    "heading_error_rad",
+    "speed_mps",
+    "gap_m",
+    "relative_speed_mps",
+    "ttc_s",
+    "mu_true",
+    "mu_used",
+    "o_f_used",
+    "accel_cmd_mps2",
+    "steer_cmd_rad",
+    "accel_applied_mps2",
+    "steer_applied_rad",
+    "friction_usage",
+    "footprint_clearance_m",
+    "lead_s_m",
+    "lead_speed_mps",
+    "solve_time_s",
+    "iterations",
+    "slack_used",
+    "fallback",
 )
 """Columns of the per-step log, in order."""
 
@@ -147,103 +186,122 @@ class _Recorder:
 
 def _action_problem(output: ControlOutput, vehicle: VehicleParameters) -> str:
     """Why an action cannot be applied ("" if it can)."""
-    accel, steer = output.accel_mps2, output.steer_rad
-    if not (isinstance(accel, int | float) and isinstance(steer, int | float)):
+    try:
+        accel, steer = float(output.accel_mps2), float(output.steer_rad)
+    except (TypeError, ValueError):
         return "action is not a pair of numbers"
     if not (math.isfinite(accel) and math.isfinite(steer)):
         return f"action is not finite (a = {accel}, delta = {steer})"
     if not -vehicle.brake_max_mps2 - 1e-9 <= accel <= vehicle.accel_max_mps2 + 1e-9:
-        return f"accel_mps2 {accel:.3f} outside [{-vehicle.brake_max_mps2}, {vehicle.accel_max_mps2}]"
+        return (
+            f"accel_mps2 {accel:.3f} outside [{-vehicle.brake_max_mps2}, {vehicle.accel_max_mps2}]"
+        )
     if abs(steer) > vehicle.steer_max_rad + 1e-9:
         return f"steer_rad {steer:.3f} outside +-{vehicle.steer_max_rad}"
     return ""
 
 
-def run_episode(
-    scenario: Scenario,
-    controller: Controller,
-    *,
-    seed: int = 0,
-    config: EpisodeConfig | None = None,
-    vehicle: VehicleParameters | None = None,
-    envelope: EnvelopeConfig | None = None,
-    mapping: MappingConfig | None = None,
-    context_source: ContextSource | None = None,
-    route: Route | None = None,
-) -> EpisodeResult:
-    """Drive one scenario with one controller until an outcome (see module docstring).
+@dataclass(frozen=True)
+class LoopSetup:
+    """Everything a run is built from besides the scenario and seed (defaults from SPEC)."""
 
-    Args:
-        scenario: town, condition, speeds and lead.
-        controller: anything implementing :class:`~vlm_case.control.base.Controller`.
-        seed: seeds the initial jitter and the sensor noise.
-        config: loop settings; the defaults of SPEC §5 when omitted.
-        vehicle: the ego's parameters.
-        envelope: envelope parameters (standstill gap, footprint, friction margin).
-        mapping: the context-to-theta tables.
-        context_source: where the context comes from (the oracle by default).
-        route: the course (the scenario's town by default).
+    config: EpisodeConfig = field(default_factory=EpisodeConfig)
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+
+
+class ClosedLoop:
+    """The world of one run, stepped one control period at a time.
+
+    ``observe()`` gives the controller's observation and the theta in force; ``apply()``
+    checks an action, records the step, applies the termination rules and, if the run goes
+    on, advances the plant and the lead. :func:`run_episode` and the Gymnasium environment
+    both drive this object.
     """
-    settings = config if config is not None else EpisodeConfig()
-    vehicle_parameters = vehicle if vehicle is not None else VehicleParameters()
-    envelope_config = envelope if envelope is not None else EnvelopeConfig()
-    tables = mapping if mapping is not None else MappingConfig()
-    source = context_source if context_source is not None else OracleContextSource(scenario.context)
-    course = route if route is not None else load_route(scenario.town)
-    rng = np.random.default_rng(seed)
 
-    # 1. Both vehicles at rest on the run-up; the lead starts ahead by the start gap.
-    plant = Plant(vehicle_parameters, dt_s=settings.plant_dt_s, period_s=settings.control_period_s)
-    start_s = settings.start_s_m
-    offset = float(rng.normal(0.0, settings.offset_jitter_m))
-    x0, y0 = course.position_at(start_s)
-    heading0 = float(course.heading_at(start_s))
-    plant.reset(
-        initial_state(
-            vehicle_parameters,
-            x_m=float(x0) - offset * math.sin(heading0),
-            y_m=float(y0) + offset * math.cos(heading0),
-            yaw_rad=heading0,
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        seed: int = 0,
+        setup: LoopSetup | None = None,
+        context_source: ContextSource | None = None,
+        route: Route | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.setup = setup if setup is not None else LoopSetup()
+        self.source = (
+            context_source if context_source is not None else OracleContextSource(scenario.context)
         )
-    )
-    lead: LeadVehicle | None = None
-    half_lengths = 0.5 * vehicle_parameters.length_m
-    if scenario.lead is not None:
-        half_lengths += 0.5 * scenario.lead.length_m
-        spacing = max(5.0, settings.start_gap_m + float(rng.normal(0.0, settings.spacing_jitter_m)))
-        brake_at = course.route_start_s_m + scenario.lead.brake_trigger_fraction * course.length_m
-        lead = LeadVehicle(scenario.lead, start_s + spacing + half_lengths, brake_at)
+        self.route = route if route is not None else load_route(scenario.town)
+        settings, vehicle = self.setup.config, self.setup.vehicle
+        self._rng = np.random.default_rng(seed)
+        # 1. Both vehicles at rest on the run-up; the lead starts ahead by the start gap.
+        self.plant = Plant(vehicle, dt_s=settings.plant_dt_s, period_s=settings.control_period_s)
+        start_s = settings.start_s_m
+        offset = float(self._rng.normal(0.0, settings.offset_jitter_m))
+        x0, y0 = self.route.position_at(start_s)
+        heading0 = float(self.route.heading_at(start_s))
+        self.plant.reset(
+            initial_state(
+                vehicle,
+                x_m=float(x0) - offset * math.sin(heading0),
+                y_m=float(y0) + offset * math.cos(heading0),
+                yaw_rad=heading0,
+            )
+        )
+        self.lead: LeadVehicle | None = None
+        self._half_lengths = 0.5 * vehicle.length_m
+        if scenario.lead is not None:
+            self._half_lengths += 0.5 * scenario.lead.length_m
+            jitter = float(self._rng.normal(0.0, settings.spacing_jitter_m))
+            spacing = max(5.0, settings.start_gap_m + jitter)
+            brake_at = self.route.route_start_s_m + (
+                scenario.lead.brake_trigger_fraction * self.route.length_m
+            )
+            self.lead = LeadVehicle(scenario.lead, start_s + spacing + self._half_lengths, brake_at)
+        nominal_time = (self.route.route_end_s_m - start_s) / scenario.target_speed_mps
+        self.max_time_s = settings.timeout_factor * nominal_time + 30.0
+        self._preview = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
+        self.theta = most_conservative_parameters(self.setup.mapping)
+        self._next_context_s = 0.0
+        self._recorder = _Recorder()
+        self.time_s = 0.0
+        self.s_m = start_s
+        self.outcome: Outcome | None = None
+        self.reason = ""
+        self._pose = self.route.project(
+            self.plant.state.x_m, self.plant.state.y_m, self.plant.state.yaw_rad, s_hint_m=start_s
+        )
 
-    nominal_time = (course.route_end_s_m - start_s) / scenario.target_speed_mps
-    max_time = settings.timeout_factor * nominal_time + 30.0
-    preview_offsets = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
-    theta = most_conservative_parameters(tables)
-    next_context_time = 0.0
-    recorder = _Recorder()
-    controller.reset()
-    s_now, time_s = start_s, 0.0
-    outcome: Outcome | None = None
-    reason = ""
+    @property
+    def gap_m(self) -> float:
+        """True bumper-to-bumper gap to the lead (inf without one)."""
+        return math.inf if self.lead is None else self.lead.s_m - self.s_m - self._half_lengths
 
-    while outcome is None:
+    def observe(self) -> tuple[Observation, EnvelopeParameters]:
+        """The observation (with sensor noise) and the theta in force at this step."""
+        settings, rng = self.setup.config, self._rng
         # 2. Context on the simulator clock (the oracle answers at once; others may not).
-        if time_s >= next_context_time - 1e-9:
-            context = source.context_at(time_s)
+        if self.time_s >= self._next_context_s - 1e-9:
+            context = self.source.context_at(self.time_s)
             if context is not None:
-                theta = to_parameters(context, tables)
-            next_context_time += settings.context_period_s
-        # 3. Observe: lane-frame pose, lead, preview, with the seed's sensor noise.
-        state = plant.state
-        pose = course.project(state.x_m, state.y_m, state.yaw_rad, s_hint_m=s_now)
-        s_now = pose.s_m
-        lane_width = float(course.lane_width_at(s_now))
-        gap = math.inf if lead is None else lead.s_m - s_now - half_lengths
-        lead_speed = 0.0 if lead is None else lead.speed_mps
+                self.theta = to_parameters(context, self.setup.mapping)
+            self._next_context_s += settings.context_period_s
+        # 3. Lane-frame pose, lead, preview.
+        state = self.plant.state
+        self._pose = self.route.project(state.x_m, state.y_m, state.yaw_rad, s_hint_m=self.s_m)
+        self.s_m = self._pose.s_m
+        gap = self.gap_m
+        noisy_gap = max(0.0, gap + float(rng.normal(0, settings.gap_noise_m)))
         observation = Observation(
-            time_s=time_s,
-            s_m=s_now,
-            lateral_offset_m=pose.lateral_offset_m + float(rng.normal(0, settings.offset_noise_m)),
-            heading_error_rad=pose.heading_error_rad
+            time_s=self.time_s,
+            s_m=self.s_m,
+            lateral_offset_m=self._pose.lateral_offset_m
+            + float(rng.normal(0, settings.offset_noise_m)),
+            heading_error_rad=self._pose.heading_error_rad
             + float(rng.normal(0, settings.heading_noise_rad)),
             speed_mps=max(0.0, state.speed_mps + float(rng.normal(0, settings.speed_noise_mps))),
             accel_mps2=state.accel_actual_mps2,
@@ -251,81 +309,134 @@ def run_episode(
             x_m=state.x_m,
             y_m=state.y_m,
             yaw_rad=state.yaw_rad,
-            lane_width_m=lane_width,
-            preview_s_m=s_now + preview_offsets,
-            preview_curvature_1pm=course.curvature_at(s_now + preview_offsets),
-            target_speed_mps=scenario.target_speed_mps,
-            lead_valid=lead is not None,
-            gap_m=max(0.0, gap + float(rng.normal(0, settings.gap_noise_m))) if lead else math.inf,
-            lead_speed_mps=lead_speed,
+            lane_width_m=float(self.route.lane_width_at(self.s_m)),
+            preview_s_m=self.s_m + self._preview,
+            preview_curvature_1pm=self.route.curvature_at(self.s_m + self._preview),
+            target_speed_mps=self.scenario.target_speed_mps,
+            lead_valid=self.lead is not None,
+            gap_m=noisy_gap if self.lead is not None else math.inf,
+            lead_speed_mps=0.0 if self.lead is None else self.lead.speed_mps,
         )
-        # 4. Decide; a bad action is never integrated.
-        output = controller.act(observation, theta)
-        problem = _action_problem(output, vehicle_parameters)
-        mu_true = scenario.friction.at(s_now)
+        return observation, self.theta
+
+    def apply(self, output: ControlOutput) -> Outcome | None:
+        """Record the step, apply the termination rules, and advance if the run goes on."""
+        if self.outcome is not None:
+            raise RuntimeError("the run has ended; build a new ClosedLoop")
+        vehicle, envelope = self.setup.vehicle, self.setup.envelope
+        state, pose = self.plant.state, self._pose
+        problem = _action_problem(output, vehicle)
+        mu_true = self.scenario.friction.at(self.s_m)
+        lane_width = float(self.route.lane_width_at(self.s_m))
         left, right = clearances_m(
-            pose.lateral_offset_m, pose.heading_error_rad, lane_width, envelope_config
+            pose.lateral_offset_m, pose.heading_error_rad, lane_width, envelope
         )
-        lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope_config)
-        recorder.add(
-            time_s=time_s, s_m=s_now, x_m=state.x_m, y_m=state.y_m, yaw_rad=state.yaw_rad,
-            lateral_offset_m=pose.lateral_offset_m, heading_error_rad=pose.heading_error_rad,
-            speed_mps=state.speed_mps, gap_m=gap, relative_speed_mps=lead_speed - state.speed_mps,
-            ttc_s=float(time_to_collision_s(np.asarray(gap), np.asarray(state.speed_mps - lead_speed))),
-            mu_true=mu_true, mu_used=theta.friction_coeff, o_f_used=theta.observability,
-            accel_cmd_mps2=output.accel_mps2 if not problem else math.nan,
-            steer_cmd_rad=output.steer_rad if not problem else math.nan,
-            accel_applied_mps2=state.accel_actual_mps2, steer_applied_rad=state.steer_rad,
-            friction_usage=float(friction_usage(state.accel_actual_mps2, lat_accel, mu_true,
-                                                envelope_config)),
-            footprint_clearance_m=float(min(left, right)),
-            lead_s_m=math.nan if lead is None else lead.s_m, lead_speed_mps=lead_speed,
+        clearance = float(min(left, right))
+        gap = self.gap_m
+        lead_speed = 0.0 if self.lead is None else self.lead.speed_mps
+        closing = state.speed_mps - lead_speed
+        lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
+        self._recorder.add(
+            time_s=self.time_s,
+            s_m=self.s_m,
+            x_m=state.x_m,
+            y_m=state.y_m,
+            yaw_rad=state.yaw_rad,
+            lateral_offset_m=pose.lateral_offset_m,
+            heading_error_rad=pose.heading_error_rad,
+            speed_mps=state.speed_mps,
+            gap_m=gap,
+            relative_speed_mps=-closing,
+            ttc_s=float(time_to_collision_s(np.asarray(gap), np.asarray(closing))),
+            mu_true=mu_true,
+            mu_used=self.theta.friction_coeff,
+            o_f_used=self.theta.observability,
+            accel_cmd_mps2=math.nan if problem else output.accel_mps2,
+            steer_cmd_rad=math.nan if problem else output.steer_rad,
+            accel_applied_mps2=state.accel_actual_mps2,
+            steer_applied_rad=state.steer_rad,
+            friction_usage=float(
+                friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope)
+            ),
+            footprint_clearance_m=clearance,
+            lead_s_m=math.nan if self.lead is None else self.lead.s_m,
+            lead_speed_mps=lead_speed,
             solve_time_s=output.diagnostics.solve_time_s,
             iterations=output.diagnostics.iterations,
             slack_used=output.diagnostics.slack_used,
             fallback=float(output.diagnostics.fallback),
         )
+        # 4. A bad action is never integrated: the run ends as a controller fault.
         if problem:
-            outcome, reason = Outcome.CONTROLLER_FAULT, f"controller fault: {problem}"
-            break
+            return self._finish(Outcome.CONTROLLER_FAULT, f"controller fault: {problem}")
         outcome = classify_step(
             StepFacts(
-                footprint_clearance_m=float(min(left, right)),
+                footprint_clearance_m=clearance,
                 heading_error_rad=pose.heading_error_rad,
                 gap_m=gap,
                 ego_speed_mps=state.speed_mps,
                 lead_speed_mps=lead_speed,
-                lead_stopping=lead is not None and lead.braking,
-                route_completed=s_now >= course.route_end_s_m,
+                lead_stopping=self.lead is not None and self.lead.braking,
+                route_completed=self.s_m >= self.route.route_end_s_m,
             ),
-            envelope_config.standstill_gap_m,
+            envelope.standstill_gap_m,
         )
         if outcome is not None:
-            reason = f"{outcome} at s = {s_now - course.route_start_s_m:.1f} m of the route"
-            break
-        if time_s >= max_time:
-            outcome, reason = Outcome.TIMEOUT, f"no outcome after {max_time:.0f} s"
-            break
+            where = self.s_m - self.route.route_start_s_m
+            return self._finish(outcome, f"{outcome} at s = {where:.1f} m of the route")
+        if self.time_s >= self.max_time_s:
+            return self._finish(Outcome.TIMEOUT, f"no outcome after {self.max_time_s:.0f} s")
         # 5. Advance the world by one control period.
-        plant.advance(output.steer_rad, output.accel_mps2, mu_true)
-        if lead is not None:
-            lead.advance(settings.control_period_s)
-        time_s += settings.control_period_s
+        self.plant.advance(output.steer_rad, output.accel_mps2, mu_true)
+        if self.lead is not None:
+            self.lead.advance(self.setup.config.control_period_s)
+        self.time_s += self.setup.config.control_period_s
+        return None
 
-    log = recorder.arrays()
-    metrics = compute_metrics(log, log_lane_width(course, log["s_m"]), vehicle_parameters.width_m)
-    return EpisodeResult(
-        scenario=scenario,
-        controller=controller.name,
-        context_source=source.name,
-        seed=seed,
-        outcome=outcome,
-        reason=reason,
-        metrics=metrics,
-        log=log,
-    )
+    def _finish(self, outcome: Outcome, reason: str) -> Outcome:
+        self.outcome, self.reason = outcome, reason
+        return outcome
+
+    def result(self, controller_name: str) -> EpisodeResult:
+        """The finished run's result (raises if the run has not ended)."""
+        if self.outcome is None:
+            raise RuntimeError("the run has not ended yet")
+        log = self._recorder.arrays()
+        lane_width = np.asarray(self.route.lane_width_at(log["s_m"]), dtype=np.float64)
+        return EpisodeResult(
+            scenario=self.scenario,
+            controller=controller_name,
+            context_source=self.source.name,
+            seed=self.seed,
+            outcome=self.outcome,
+            reason=self.reason,
+            metrics=compute_metrics(log, lane_width, self.setup.vehicle.width_m),
+            log=log,
+        )
 
 
-def log_lane_width(course: Route, s_m: FloatArray) -> FloatArray:
-    """Lane width along a logged path."""
-    return np.asarray(course.lane_width_at(s_m), dtype=np.float64)
+def run_episode(
+    scenario: Scenario,
+    controller: Controller,
+    *,
+    seed: int = 0,
+    setup: LoopSetup | None = None,
+    context_source: ContextSource | None = None,
+    route: Route | None = None,
+) -> EpisodeResult:
+    """Drive one scenario with one controller until an outcome.
+
+    Args:
+        scenario: town, condition, speeds and lead.
+        controller: anything implementing :class:`~vlm_case.control.base.Controller`.
+        seed: seeds the initial jitter and the sensor noise.
+        setup: loop, vehicle, envelope and mapping parameters (SPEC defaults if omitted).
+        context_source: where the context comes from (the oracle by default).
+        route: the course (the scenario's town by default).
+    """
+    loop = ClosedLoop(scenario, seed=seed, setup=setup, context_source=context_source, route=route)
+    controller.reset()
+    while True:
+        observation, theta = loop.observe()
+        if loop.apply(controller.act(observation, theta)) is not None:
+            return loop.result(controller.name)

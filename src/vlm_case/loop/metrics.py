@@ -55,7 +55,9 @@ def time_to_collision_s(gap_m: FloatArray, closing_speed_mps: FloatArray) -> Flo
     return np.where(closing & np.isfinite(gap_m), gap_m / safe, np.inf)
 
 
-def compute_metrics(log: dict[str, FloatArray], lane_width_m: FloatArray, width_m: float) -> RunMetrics:
+def compute_metrics(
+    log: dict[str, FloatArray], lane_width_m: FloatArray, width_m: float
+) -> RunMetrics:
     """Metrics of a run from its per-step log columns."""
     s = log["s_m"]
     gap = log["gap_m"]
@@ -69,7 +71,9 @@ def compute_metrics(log: dict[str, FloatArray], lane_width_m: FloatArray, width_
         duration_s=float(log["time_s"][-1]) if len(s) else 0.0,
         min_ttc_s=float(np.min(ttc)) if len(s) else math.inf,
         min_clearance_m=float(np.min(clearance)) if len(s) else math.nan,
-        min_footprint_clearance_m=float(np.min(log["footprint_clearance_m"])) if len(s) else math.nan,
+        min_footprint_clearance_m=float(np.min(log["footprint_clearance_m"]))
+        if len(s)
+        else math.nan,
         mean_abs_lateral_offset_m=float(np.mean(np.abs(log["lateral_offset_m"]))),
         mean_speed_mps=float(np.mean(log["speed_mps"])),
         mean_gap_m=float(np.mean(gap[lead_present])) if lead_present.any() else math.nan,

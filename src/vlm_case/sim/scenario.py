@@ -101,10 +101,12 @@ def make_scenario(
     friction = FrictionProfile.uniform(tables.friction.lookup(condition.context.road_surface))
     group = _GROUP_BY_PREFIX[condition.condition_id[0]]
     if group is ScenarioGroup.NO_LEAD:
-        return Scenario(key, condition.condition_id, condition.context, group,
-                        speed_kph * KPH, None, friction)
+        return Scenario(
+            key, condition.condition_id, condition.context, group, speed_kph * KPH, None, friction
+        )
     profile = (
-        LeadProfile.BRAKE_TO_STOP if group is ScenarioGroup.LEAD_BRAKING
+        LeadProfile.BRAKE_TO_STOP
+        if group is ScenarioGroup.LEAD_BRAKING
         else LeadProfile.CONSTANT_SPEED
     )
     lead = LeadParameters(profile=profile, speed_mps=speed_kph * KPH)

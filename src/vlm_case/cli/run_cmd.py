@@ -1,0 +1,77 @@
+"""``vlm-case run`` (one closed-loop run) and ``vlm-case plot`` (draw a stored run)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
+from vlm_case.config import VlmCaseConfig
+from vlm_case.context.conditions import CONDITIONS
+from vlm_case.loop.controllers import CONTROLLERS, build_controller
+from vlm_case.loop.episode import LoopSetup, run_episode
+from vlm_case.loop.plot import plot_run
+from vlm_case.loop.storage import read_run, write_run
+from vlm_case.sim.route import TOWNS, load_route
+from vlm_case.sim.scenario import make_scenario
+from vlm_case.validation import to_plain
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``run`` and ``plot`` commands."""
+    run = subparsers.add_parser("run", help="drive one scenario in the closed loop")
+    run.add_argument("--town", required=True, choices=sorted(TOWNS))
+    run.add_argument(
+        "--scenario", required=True, metavar="ID", help=f"condition id: {', '.join(CONDITIONS)}"
+    )
+    run.add_argument(
+        "--speed-kph", type=finite_float, required=True, help="ego target (N) or lead speed (L, C)"
+    )
+    run.add_argument("--controller", default="pure-pursuit", choices=sorted(CONTROLLERS))
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="directory for log.parquet, summary.json, config.yaml",
+    )
+    add_json_flag(run)
+    run.set_defaults(handler=run_command)
+
+    plot = subparsers.add_parser("plot", help="draw a stored run to PNG")
+    plot.add_argument("directory", type=Path, metavar="DIR")
+    plot.add_argument(
+        "--out", type=Path, default=None, metavar="PNG", help="image path (default DIR/run.png)"
+    )
+    add_json_flag(plot)
+    plot.set_defaults(handler=plot_command)
+
+
+def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
+    """Run one episode and store it."""
+    scenario = make_scenario(args.town, args.scenario, args.speed_kph, config.mapping)
+    route = load_route(scenario.town)
+    controller = build_controller(args.controller, route, config.episode)
+    setup = LoopSetup(config.episode, config.vehicle, config.envelope, config.mapping)
+    result = run_episode(scenario, controller, seed=args.seed, setup=setup, route=route)
+    write_run(result, args.out, to_plain(config))
+    summary = result.summary()
+    metrics = result.metrics
+    text = (
+        f"{summary['scenario_id']} with {summary['controller']} (seed {args.seed}): "
+        f"{summary['outcome']} - {result.reason}\n"
+        f"  distance {metrics.distance_m:.0f} m in {metrics.duration_s:.1f} s, mean speed "
+        f"{3.6 * metrics.mean_speed_mps:.1f} km/h, min clearance {metrics.min_clearance_m:.3f} m\n"
+        f"  written to {args.out}"
+    )
+    return CommandResult(text=text, data={**summary, "out": str(args.out)})
+
+
+def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
+    """Draw a stored run."""
+    del config
+    run = read_run(args.directory)
+    out = args.out if args.out is not None else args.directory / "run.png"
+    plot_run(run, out)
+    return CommandResult(text=f"wrote {out}", data={"png": str(out)})

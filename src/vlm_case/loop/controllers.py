@@ -1,0 +1,31 @@
+"""Controllers by name, as the command line and the experiment runner ask for them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from vlm_case.control.base import Controller
+from vlm_case.control.pure_pursuit import PurePursuitController
+from vlm_case.loop.episode import EpisodeConfig
+from vlm_case.sim.route import Route
+from vlm_case.validation import InvalidInputError
+
+ControllerFactory = Callable[[Route, EpisodeConfig], Controller]
+
+CONTROLLERS: dict[str, ControllerFactory] = {
+    "pure-pursuit": lambda route, episode: PurePursuitController(
+        route, period_s=episode.control_period_s
+    ),
+}
+"""Known controllers (the MPCs register here when they land)."""
+
+
+def build_controller(name: str, route: Route, episode: EpisodeConfig) -> Controller:
+    """A fresh controller for one course, by name."""
+    try:
+        factory = CONTROLLERS[name]
+    except KeyError:
+        raise InvalidInputError(
+            f"unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}"
+        ) from None
+    return factory(route, episode)
