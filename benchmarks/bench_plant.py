@@ -64,8 +64,10 @@ def main() -> None:
     print(f"plant, compiled:      {compiled:8.1f} x real time (RK4 at 1 ms, 50 ms periods)")
     print(f"plant, interpreted:   {interpreted:8.1f} x real time")
     print(f"CommonRoad STD (py):  {reference:8.2f} x real time (same RK4 at 1 ms)")
-    print(f"speed-up: {compiled / reference:.0f}x compiled, {interpreted / reference:.0f}x "
-          "interpreted")
+    print(
+        f"speed-up: {compiled / reference:.0f}x compiled, {interpreted / reference:.0f}x "
+        "interpreted"
+    )
     print(json.dumps(figures))
 
 

@@ -14,8 +14,8 @@ import yaml
 
 from vlm_case.context.mapping import MappingConfig
 from vlm_case.envelope.params import EnvelopeConfig
-from vlm_case.loop.episode import EpisodeConfig
-from vlm_case.sim.vehicle import VehicleParameters
+from vlm_case.loop.settings import EpisodeConfig
+from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import from_mapping, load_yaml_mapping, to_plain
 
 

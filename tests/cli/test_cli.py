@@ -244,3 +244,65 @@ def test_console_script_is_installed() -> None:
     )
     assert completed.returncode == 0, completed.stderr
     assert json.loads(completed.stdout.splitlines()[-1]) == {"mu": 0.4, "o_f": 0.5}
+
+
+def test_run_writes_log_and_summary_and_plot_draws_it(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    code, stdout, err = _run(
+        capsys,
+        [
+            "run",
+            "--town",
+            "town03",
+            "--scenario",
+            "C1",
+            "--speed-kph",
+            "60",
+            "--controller",
+            "pure-pursuit",
+            "--seed",
+            "0",
+            "--out",
+            str(out),
+            "--json",
+        ],
+    )
+    assert code == 0, err
+    summary = _last_json(stdout)
+    assert summary["outcome"] == "success"
+    assert (out / "log.parquet").is_file()
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "success"
+    assert "envelope" in (out / "config.yaml").read_text()
+    code, stdout, err = _run(capsys, ["plot", str(out), "--json"])
+    assert code == 0, err
+    png = Path(str(_last_json(stdout)["png"]))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        ("run --town town03 --scenario X1 --speed-kph 50 --out OUT", "unknown condition 'X1'"),
+        ("run --town town03 --scenario N1 --speed-kph -5 --out OUT", "speed_kph: must be > 0"),
+        ("plot OUT", "no log.parquet"),
+    ],
+)
+def test_run_and_plot_bad_input_exit_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, argv: str, fragment: str
+) -> None:
+    code, _, err = _run(capsys, argv.replace("OUT", str(tmp_path / "x")))
+    assert code == 2
+    assert fragment in err
+
+
+def test_run_rejects_unknown_towns_and_controllers(capsys: pytest.CaptureFixture[str]) -> None:
+    for argv in (
+        "run --town town99 --scenario N1 --speed-kph 50 --out /tmp/x",
+        "run --town town03 --scenario N1 --speed-kph 50 --controller magic --out /tmp/x",
+    ):
+        with pytest.raises(SystemExit) as caught:
+            _run(capsys, argv)
+        assert caught.value.code == 2
+        assert "invalid choice" in capsys.readouterr().err

@@ -17,15 +17,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
+from vehiclemodels.vehicle_dynamics_std import vehicle_dynamics_std
 
-vehiclemodels = pytest.importorskip("vehiclemodels")
-
-from scipy.integrate import solve_ivp  # noqa: E402
-from vehiclemodels.parameters_vehicle2 import parameters_vehicle2  # noqa: E402
-from vehiclemodels.vehicle_dynamics_std import vehicle_dynamics_std  # noqa: E402
-
-from vlm_case.sim.plant import Plant  # noqa: E402
-from vlm_case.sim.vehicle import VehicleParameters, initial_state  # noqa: E402
+from vlm_case.sim.plant import Plant
+from vlm_case.sim.vehicle import initial_state
+from vlm_case.sim.vehicle_params import VehicleParameters
 
 OURS = dataclasses.replace(
     VehicleParameters(),

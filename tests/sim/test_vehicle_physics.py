@@ -18,7 +18,8 @@ from vlm_case.envelope.lateral import footprint_half_width_m
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.route import load_route
-from vlm_case.sim.vehicle import VehicleParameters, initial_state
+from vlm_case.sim.vehicle import initial_state
+from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import InvalidInputError
 
 G = 9.81

@@ -9,9 +9,6 @@ from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.conditions import CONDITIONS
 from vlm_case.loop.controllers import CONTROLLERS, build_controller
-from vlm_case.loop.episode import LoopSetup, run_episode
-from vlm_case.loop.plot import plot_run
-from vlm_case.loop.storage import read_run, write_run
 from vlm_case.sim.route import TOWNS, load_route
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import to_plain
@@ -50,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Run one episode and store it."""
+    from vlm_case.loop.episode import LoopSetup, run_episode  # loads the simulator
+    from vlm_case.loop.storage import write_run
+
     scenario = make_scenario(args.town, args.scenario, args.speed_kph, config.mapping)
     route = load_route(scenario.town)
     controller = build_controller(args.controller, route, config.episode)
@@ -70,6 +70,9 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 
 def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw a stored run."""
+    from vlm_case.loop.plot import plot_run  # loads matplotlib
+    from vlm_case.loop.storage import read_run
+
     del config
     run = read_run(args.directory)
     out = args.out if args.out is not None else args.directory / "run.png"

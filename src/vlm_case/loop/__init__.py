@@ -1,1 +1,5 @@
-"""The closed loop: simulator, context, envelope and controller composed into episodes."""
+"""The closed loop: simulator, context, envelope and controller composed into episodes.
+
+The Gymnasium environment lives in :mod:`vlm_case.loop.gym_env`; importing it registers
+``vlm_case/LaneFollow-v0`` (it needs the ``gym`` extra).
+"""

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from vlm_case.control.base import Controller
 from vlm_case.control.pure_pursuit import PurePursuitController
-from vlm_case.loop.episode import EpisodeConfig
-from vlm_case.sim.route import Route
+from vlm_case.loop.settings import EpisodeConfig
 from vlm_case.validation import InvalidInputError
 
-ControllerFactory = Callable[[Route, EpisodeConfig], Controller]
+if TYPE_CHECKING:
+    from vlm_case.sim.route import Route
+
+ControllerFactory = Callable[["Route", EpisodeConfig], Controller]
 
 CONTROLLERS: dict[str, ControllerFactory] = {
     "pure-pursuit": lambda route, episode: PurePursuitController(

@@ -36,6 +36,7 @@ class StepFacts:
     ego_speed_mps: float
     lead_speed_mps: float
     lead_stopping: bool
+    on_route: bool
     route_completed: bool
 
 
@@ -54,8 +55,8 @@ def classify_step(facts: StepFacts, standstill_gap_m: float) -> Outcome | None:
     at_rest = facts.ego_speed_mps < AT_REST_MPS
     if at_rest and math.isfinite(facts.gap_m) and facts.gap_m < standstill_gap_m:
         return Outcome.UNSAFE_STOP
-    if facts.lead_stopping and at_rest and facts.lead_speed_mps < AT_REST_MPS:
-        return Outcome.SUCCESS  # stopped behind the stopped lead with gap >= d_stop
+    if facts.lead_stopping and at_rest and facts.lead_speed_mps < AT_REST_MPS and facts.on_route:
+        return Outcome.SUCCESS  # stopped on the route behind the stopped lead, gap >= d_stop
     if facts.route_completed:
         return Outcome.SUCCESS
     return None

@@ -22,14 +22,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from vlm_case.sim import tyres, vehicle
-from vlm_case.sim.vehicle import (
-    STATE_NAMES,
-    FloatArray,
-    PlantState,
-    VehicleParameters,
-    build_stepper,
-)
+from vlm_case.sim import tyres, vehicle, vehicle_params
+from vlm_case.sim.vehicle import STATE_NAMES, FloatArray, PlantState, build_stepper
+from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import InvalidInputError, require_in_range
 
 CACHE_ENV = "VLM_CASE_CACHE_DIR"
@@ -59,6 +54,7 @@ def _cache_key(parameters: VehicleParameters, dt_s: float, substeps: int) -> str
         str(getattr(ca, "__version__", "unknown")),
         inspect.getsource(vehicle),
         inspect.getsource(tyres),
+        inspect.getsource(vehicle_params),
     ):
         digest.update(part.encode())
     return digest.hexdigest()[:20]

@@ -9,39 +9,11 @@ where a slippery surface lowers the force a tyre can reach, not its initial slop
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 
-
-@dataclass(frozen=True, slots=True)
-class TyreParameters:
-    """Magic-formula coefficients (CommonRoad's ADAMS set; peak factors set by mu at run time)."""
-
-    p_cx1: float = 1.6411
-    p_ex1: float = 0.46403
-    p_kx1: float = 22.303
-    p_hx1: float = 0.0012297
-    p_vx1: float = -8.8098e-06
-    r_bx1: float = 13.276
-    r_bx2: float = -13.778
-    r_cx1: float = 1.2568
-    r_ex1: float = 0.65225
-    r_hx1: float = 0.0050722
-    p_cy1: float = 1.3507
-    p_ey1: float = -0.0074722
-    p_ky1: float = -21.92
-    r_by1: float = 7.1433
-    r_by2: float = 9.1916
-    r_by3: float = -0.027856
-    r_cy1: float = 1.0719
-    r_ey1: float = -0.27572
-    r_hy1: float = 5.7448e-06
-    r_vy1: float = -0.027825
-    r_vy4: float = 12.12
-    r_vy5: float = 1.9
-    r_vy6: float = -10.704
+from vlm_case.sim.vehicle_params import TyreParameters
 
 
 def _magic(b: Any, c: float, e: float, x: Any) -> Any:

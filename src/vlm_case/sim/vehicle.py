@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -34,19 +34,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.sim.tyres import (
-    TyreParameters,
     lateral_force_combined,
     lateral_force_pure,
     longitudinal_force_combined,
     longitudinal_force_pure,
 )
-from vlm_case.validation import (
-    ConfigError,
-    require_finite,
-    require_in_range,
-    require_non_negative,
-    require_positive,
-)
+from vlm_case.sim.vehicle_params import TyreParameters, VehicleParameters
+from vlm_case.validation import ConfigError, require_in_range
 
 FloatArray = NDArray[np.float64]
 
@@ -65,81 +59,6 @@ STATE_NAMES = (
 """Plant state, in order: CommonRoad's nine STD states, then the lagged acceleration."""
 
 GRAVITY_MPS2 = 9.81
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleParameters:
-    """A mid-size sedan close to the paper's (wheelbase 2.875 m, 4.7 x 1.9 m).
-
-    Mass, inertia and the axle split are those of the project's prototype study; the tyre
-    coefficients are CommonRoad's ADAMS set, with both peak factors set to the road's mu.
-    ``brake_front_share = None`` splits braking by axle load (electronic brake-force
-    distribution); a number fixes the front share.
-    """
-
-    mass_kg: float = 1500.0
-    yaw_inertia_kgm2: float = 2600.0
-    cg_to_front_axle_m: float = 1.30
-    cg_to_rear_axle_m: float = 1.575
-    cg_height_m: float = 0.55
-    length_m: float = 4.7
-    width_m: float = 1.9
-    wheel_radius_m: float = 0.33
-    wheel_inertia_kgm2: float = 1.2
-    drive_front_share: float = 0.55
-    brake_front_share: float | None = None
-    accel_time_constant_s: float = 0.2
-    steer_time_constant_s: float = 0.05
-    steer_rate_max_radps: float = 0.7
-    steer_max_rad: float = 0.5
-    accel_max_mps2: float = 4.0
-    brake_max_mps2: float = 10.0
-    traction_control: bool = True
-    abs_enabled: bool = False
-    traction_slip_threshold: float = 0.08
-    abs_peak_fraction: float = 1.0
-    slip_control_band: float = 0.05
-    slip_speed_floor_mps: float = 3.0
-    kinematic_blend_speed_mps: float = 0.2
-    kinematic_blend_width_mps: float = 0.05
-    tyre: TyreParameters = field(default_factory=TyreParameters)
-
-    def __post_init__(self) -> None:
-        for name in (
-            "mass_kg",
-            "yaw_inertia_kgm2",
-            "cg_to_front_axle_m",
-            "cg_to_rear_axle_m",
-            "length_m",
-            "width_m",
-            "wheel_radius_m",
-            "wheel_inertia_kgm2",
-            "accel_time_constant_s",
-            "steer_time_constant_s",
-            "steer_rate_max_radps",
-            "steer_max_rad",
-            "accel_max_mps2",
-            "brake_max_mps2",
-            "slip_control_band",
-            "slip_speed_floor_mps",
-            "kinematic_blend_speed_mps",
-            "kinematic_blend_width_mps",
-        ):
-            require_positive(name, getattr(self, name))
-        require_non_negative("cg_height_m", self.cg_height_m)
-        require_in_range("drive_front_share", self.drive_front_share, 0.0, 1.0)
-        if self.brake_front_share is not None:
-            require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
-        require_finite("traction_slip_threshold", self.traction_slip_threshold)
-        require_positive("abs_peak_fraction", self.abs_peak_fraction)
-        for name in ("traction_control", "abs_enabled"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name}: expected true or false")
-
-    @property
-    def wheelbase_m(self) -> float:
-        """L = l_f + l_r."""
-        return self.cg_to_front_axle_m + self.cg_to_rear_axle_m
 
 
 def peak_slip(friction: Any, tyre: TyreParameters) -> Any:

@@ -1,0 +1,64 @@
+"""Settings of the closed loop (SPEC §5), readable without loading the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vlm_case.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeConfig:
+    """How a run is simulated (SPEC §5).
+
+    Attributes:
+        control_period_s: controller period (20 Hz).
+        plant_dt_s: RK4 step of the plant (1 kHz).
+        context_period_s: how often the context is refreshed.
+        start_s_m: where the ego starts on the run-up (at rest, lane centre).
+        start_gap_m: initial bumper-to-bumper spacing to the lead.
+        preview_horizon_m: how far ahead the observation previews the lane curvature.
+        preview_step_m: spacing of the preview samples.
+        timeout_factor: a run times out after this many times the route time at target speed
+            (plus 30 s).
+        offset_jitter_m: std of the initial lateral offset (per seed).
+        spacing_jitter_m: std of the initial spacing to the lead (per seed).
+        gap_noise_m, offset_noise_m, heading_noise_rad, speed_noise_mps: sensor noise stds.
+    """
+
+    control_period_s: float = 0.05
+    plant_dt_s: float = 0.001
+    context_period_s: float = 2.0
+    start_s_m: float = 10.0
+    start_gap_m: float = 30.0
+    preview_horizon_m: float = 150.0
+    preview_step_m: float = 5.0
+    timeout_factor: float = 3.0
+    offset_jitter_m: float = 0.05
+    spacing_jitter_m: float = 1.0
+    gap_noise_m: float = 0.1
+    offset_noise_m: float = 0.01
+    heading_noise_rad: float = 0.002
+    speed_noise_mps: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in (
+            "control_period_s",
+            "plant_dt_s",
+            "context_period_s",
+            "preview_horizon_m",
+            "preview_step_m",
+            "timeout_factor",
+        ):
+            require_positive(name, getattr(self, name))
+        for name in (
+            "start_s_m",
+            "start_gap_m",
+            "offset_jitter_m",
+            "spacing_jitter_m",
+            "gap_noise_m",
+            "offset_noise_m",
+            "heading_noise_rad",
+            "speed_noise_mps",
+        ):
+            require_non_negative(name, getattr(self, name))

@@ -1,0 +1,117 @@
+"""Parameters of the ego plant: the vehicle and its tyres (no CasADi needed to read them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vlm_case.validation import (
+    ConfigError,
+    require_finite,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class TyreParameters:
+    """Magic-formula coefficients (CommonRoad's ADAMS set; peak factors set by mu at run time)."""
+
+    p_cx1: float = 1.6411
+    p_ex1: float = 0.46403
+    p_kx1: float = 22.303
+    p_hx1: float = 0.0012297
+    p_vx1: float = -8.8098e-06
+    r_bx1: float = 13.276
+    r_bx2: float = -13.778
+    r_cx1: float = 1.2568
+    r_ex1: float = 0.65225
+    r_hx1: float = 0.0050722
+    p_cy1: float = 1.3507
+    p_ey1: float = -0.0074722
+    p_ky1: float = -21.92
+    r_by1: float = 7.1433
+    r_by2: float = 9.1916
+    r_by3: float = -0.027856
+    r_cy1: float = 1.0719
+    r_ey1: float = -0.27572
+    r_hy1: float = 5.7448e-06
+    r_vy1: float = -0.027825
+    r_vy4: float = 12.12
+    r_vy5: float = 1.9
+    r_vy6: float = -10.704
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParameters:
+    """A mid-size sedan close to the paper's (wheelbase 2.875 m, 4.7 x 1.9 m).
+
+    Mass, inertia and the axle split are those of the project's prototype study; the tyre
+    coefficients are CommonRoad's ADAMS set, with both peak factors set to the road's mu.
+    ``brake_front_share = None`` splits braking by axle load (electronic brake-force
+    distribution); a number fixes the front share.
+    """
+
+    mass_kg: float = 1500.0
+    yaw_inertia_kgm2: float = 2600.0
+    cg_to_front_axle_m: float = 1.30
+    cg_to_rear_axle_m: float = 1.575
+    cg_height_m: float = 0.55
+    length_m: float = 4.7
+    width_m: float = 1.9
+    wheel_radius_m: float = 0.33
+    wheel_inertia_kgm2: float = 1.2
+    drive_front_share: float = 0.55
+    brake_front_share: float | None = None
+    accel_time_constant_s: float = 0.2
+    steer_time_constant_s: float = 0.05
+    steer_rate_max_radps: float = 0.7
+    steer_max_rad: float = 0.5
+    accel_max_mps2: float = 4.0
+    brake_max_mps2: float = 10.0
+    traction_control: bool = True
+    abs_enabled: bool = False
+    traction_slip_threshold: float = 0.08
+    abs_peak_fraction: float = 1.0
+    slip_control_band: float = 0.05
+    slip_speed_floor_mps: float = 3.0
+    kinematic_blend_speed_mps: float = 0.2
+    kinematic_blend_width_mps: float = 0.05
+    tyre: TyreParameters = field(default_factory=TyreParameters)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass_kg",
+            "yaw_inertia_kgm2",
+            "cg_to_front_axle_m",
+            "cg_to_rear_axle_m",
+            "length_m",
+            "width_m",
+            "wheel_radius_m",
+            "wheel_inertia_kgm2",
+            "accel_time_constant_s",
+            "steer_time_constant_s",
+            "steer_rate_max_radps",
+            "steer_max_rad",
+            "accel_max_mps2",
+            "brake_max_mps2",
+            "slip_control_band",
+            "slip_speed_floor_mps",
+            "kinematic_blend_speed_mps",
+            "kinematic_blend_width_mps",
+        ):
+            require_positive(name, getattr(self, name))
+        require_non_negative("cg_height_m", self.cg_height_m)
+        require_in_range("drive_front_share", self.drive_front_share, 0.0, 1.0)
+        if self.brake_front_share is not None:
+            require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
+        require_finite("traction_slip_threshold", self.traction_slip_threshold)
+        require_positive("abs_peak_fraction", self.abs_peak_fraction)
+        for name in ("traction_control", "abs_enabled"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: expected true or false")
+
+    @property
+    def wheelbase_m(self) -> float:
+        """L = l_f + l_r."""
+        return self.cg_to_front_axle_m + self.cg_to_rear_axle_m
