@@ -306,3 +306,57 @@ def test_run_rejects_unknown_towns_and_controllers(capsys: pytest.CaptureFixture
             _run(capsys, argv)
         assert caught.value.code == 2
         assert "invalid choice" in capsys.readouterr().err
+
+
+def test_route_command_builds_a_csv_that_run_can_drive(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from importlib import resources
+
+    xodr = resources.files("vlm_case.sim").joinpath("data", "opendrive", "Town03.xodr")
+    csv_path = tmp_path / "t03.csv"
+    code, stdout, err = _run(
+        capsys,
+        [
+            "route",
+            "--xodr",
+            str(xodr),
+            "--lanes",
+            "76:3,723:3,75:3",
+            "--length-m",
+            "200",
+            "--out",
+            str(csv_path),
+            "--json",
+        ],
+    )
+    assert code == 0, err
+    assert _last_json(stdout)["length_m"] == pytest.approx(200.0)
+    out = tmp_path / "run"
+    code, stdout, err = _run(
+        capsys,
+        [
+            "run",
+            "--town",
+            "town03",
+            "--scenario",
+            "N1",
+            "--speed-kph",
+            "40",
+            "--route-csv",
+            str(csv_path),
+            "--out",
+            str(out),
+            "--json",
+        ],
+    )
+    assert code == 0, err
+    summary = _last_json(stdout)
+    assert summary["route"] == "t03"
+    assert summary["outcome"] == "success"
+
+
+def test_route_command_rejects_malformed_lanes(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        _run(capsys, "route --xodr x.xodr --lanes 76-3 --length-m 10 --out x.csv")
+    assert "ROAD:LANE" in capsys.readouterr().err

@@ -81,10 +81,14 @@ def test_corrupt_run_files_are_reported(stored: Path, tmp_path: Path) -> None:
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "log.parquet").write_bytes((stored / "log.parquet").read_bytes()[:100])
-    (broken / "summary.json").write_text(json.dumps({"outcome": "success"}))
+    good = json.loads((stored / "summary.json").read_text())
+    (broken / "summary.json").write_text(json.dumps(good))
     with pytest.raises(RunFileError, match="not a Parquet file"):
         read_run(broken)
-    (broken / "summary.json").write_text(json.dumps({"outcome": "won"}))
+    (broken / "summary.json").write_text(json.dumps({"outcome": "success"}))
+    with pytest.raises(RunFileError, match="missing scenario_id"):
+        read_run(broken)
+    (broken / "summary.json").write_text(json.dumps({**good, "outcome": "won"}))
     with pytest.raises(RunFileError, match="unknown outcome 'won'"):
         read_run(broken)
     (broken / "summary.json").write_text("{not json")

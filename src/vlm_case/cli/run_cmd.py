@@ -9,7 +9,7 @@ from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.conditions import CONDITIONS
 from vlm_case.loop.controllers import CONTROLLERS, build_controller
-from vlm_case.sim.route import TOWNS, load_route
+from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import to_plain
 
@@ -26,6 +26,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     run.add_argument("--controller", default="pure-pursuit", choices=sorted(CONTROLLERS))
     run.add_argument("--seed", type=int, default=0)
+    run.add_argument(
+        "--route-csv",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="drive this route (from `vlm-case route`) instead of the town's",
+    )
     run.add_argument(
         "--out",
         type=Path,
@@ -51,7 +58,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     from vlm_case.loop.storage import write_run
 
     scenario = make_scenario(args.town, args.scenario, args.speed_kph, config.mapping)
-    route = load_route(scenario.town)
+    route = load_route(scenario.town) if args.route_csv is None else load_route_csv(args.route_csv)
     controller = build_controller(args.controller, route, config.episode)
     setup = LoopSetup(config.episode, config.vehicle, config.envelope, config.mapping)
     result = run_episode(scenario, controller, seed=args.seed, setup=setup, route=route)

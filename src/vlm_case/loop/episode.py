@@ -55,6 +55,9 @@ class EpisodeResult:
         outcome: the one outcome label.
         reason: a sentence on why the run ended.
         metrics: the run's metrics.
+        route_name: the course driven.
+        route_start_s_m: course arc length where the mapped route begins.
+        route_end_s_m: course arc length where it ends.
         log: per-step columns (arrays of equal length).
     """
 
@@ -65,12 +68,18 @@ class EpisodeResult:
     outcome: Outcome
     reason: str
     metrics: RunMetrics
+    route_name: str
+    route_start_s_m: float
+    route_end_s_m: float
     log: dict[str, FloatArray] = field(repr=False)
 
     def summary(self) -> dict[str, Any]:
         """The run summary (what ``summary.json`` holds)."""
         return {
             "scenario_id": self.scenario.scenario_id,
+            "route": self.route_name,
+            "route_start_s_m": self.route_start_s_m,
+            "route_end_s_m": self.route_end_s_m,
             "town": self.scenario.town,
             "condition": self.scenario.condition_id,
             "group": str(self.scenario.group),
@@ -106,7 +115,10 @@ LOG_COLUMNS = (
     "steer_applied_rad",
     "friction_usage",
     "footprint_clearance_m",
+    "lane_width_m",
     "lead_s_m",
+    "lead_x_m",
+    "lead_y_m",
     "lead_speed_mps",
     "solve_time_s",
     "iterations",
@@ -280,6 +292,9 @@ class ClosedLoop:
         lead_speed = 0.0 if self.lead is None else self.lead.speed_mps
         closing = state.speed_mps - lead_speed
         lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
+        lead_x, lead_y = math.nan, math.nan
+        if self.lead is not None:
+            lead_x, lead_y = (float(v) for v in self.route.position_at(self.lead.s_m))
         self._recorder.add(
             time_s=self.time_s,
             s_m=self.s_m,
@@ -303,7 +318,10 @@ class ClosedLoop:
                 friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope)
             ),
             footprint_clearance_m=clearance,
+            lane_width_m=lane_width,
             lead_s_m=math.nan if self.lead is None else self.lead.s_m,
+            lead_x_m=lead_x,
+            lead_y_m=lead_y,
             lead_speed_mps=lead_speed,
             solve_time_s=output.diagnostics.solve_time_s,
             iterations=output.diagnostics.iterations,
@@ -356,6 +374,9 @@ class ClosedLoop:
             outcome=self.outcome,
             reason=self.reason,
             metrics=compute_metrics(log, lane_width, self.setup.vehicle.width_m),
+            route_name=self.route.name,
+            route_start_s_m=self.route.route_start_s_m,
+            route_end_s_m=self.route.route_end_s_m,
             log=log,
         )
 

@@ -29,6 +29,8 @@ FloatArray = NDArray[np.float64]
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
 CONFIG_FILE = "config.yaml"
+SUMMARY_KEYS = ("scenario_id", "controller", "seed", "outcome", "route_start_s_m")
+"""Summary fields every reader relies on."""
 
 
 class RunFileError(ConfigError):
@@ -83,8 +85,11 @@ def read_run(directory: Path) -> StoredRun:
         summary = json.loads((directory / SUMMARY_FILE).read_text(encoding="utf-8"))
     except json.JSONDecodeError as error:
         raise RunFileError(f"{directory / SUMMARY_FILE}: not valid JSON ({error.msg})") from None
-    if not isinstance(summary, dict) or "outcome" not in summary:
-        raise RunFileError(f"{directory / SUMMARY_FILE}: no outcome field")
+    if not isinstance(summary, dict):
+        raise RunFileError(f"{directory / SUMMARY_FILE}: expected a JSON object")
+    missing_keys = [key for key in SUMMARY_KEYS if key not in summary]
+    if missing_keys:
+        raise RunFileError(f"{directory / SUMMARY_FILE}: missing {', '.join(missing_keys)}")
     if summary["outcome"] not in {str(outcome) for outcome in Outcome}:
         raise RunFileError(f"{directory / SUMMARY_FILE}: unknown outcome {summary['outcome']!r}")
     try:

@@ -307,3 +307,29 @@ def load_route(
     resource = resources.files("vlm_case.sim").joinpath("data", TOWNS[key])
     samples = read_route_csv(TOWNS[key], text=resource.read_text(encoding="utf-8"))
     return route_from_samples(key, samples, run_up_m=run_up_m, extension_m=extension_m)
+
+
+def write_route_csv(samples: dict[str, FloatArray], path: Path) -> None:
+    """Write route samples in the shipped CSV format (columns :data:`ROUTE_COLUMNS`)."""
+    formats = ("%.2f", "%.4f", "%.4f", "%.6f", "%.7f", "%.3f")
+    heading = np.asarray(samples["heading_rad"])
+    wrapped = dict(samples, heading_rad=np.asarray(_wrap(heading)))
+    rows = [",".join(ROUTE_COLUMNS)]
+    for i in range(len(samples["s_m"])):
+        rows.append(
+            ",".join(fmt % wrapped[c][i] for fmt, c in zip(formats, ROUTE_COLUMNS, strict=True))
+        )
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+
+
+def load_route_csv(
+    path: Path, *, run_up_m: float = DEFAULT_RUN_UP_M, extension_m: float = DEFAULT_EXTENSION_M
+) -> Route:
+    """A course from a route CSV file of any map (as written by :func:`write_route_csv`)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise RouteError(f"{path}: cannot read route file ({error.strerror})") from None
+    return route_from_samples(
+        path.stem, read_route_csv(path, text=text), run_up_m=run_up_m, extension_m=extension_m
+    )
