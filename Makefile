@@ -32,6 +32,8 @@ smoke demo: $(BIN)/python
 
 bench: $(BIN)/python
 	$(BIN)/python benchmarks/bench_envelope.py
+	$(BIN)/python benchmarks/bench_plant.py
+	$(BIN)/python benchmarks/bench_episode.py
 
 reproduce:
 	@echo "vlm-case reproduce needs the closed-loop simulator and controllers (later issues)." >&2

@@ -65,8 +65,10 @@ def plot_run(run: StoredRun, out_path: Path) -> Path:
         ("speed (km/h)", 3.6 * log["speed_mps"]),
         ("gap to lead (m)", log["gap_m"]),
     ]
+    first = None
     for row, (label, values) in enumerate(panels):
-        axis = figure.add_subplot(grid[row, 1])
+        axis = figure.add_subplot(grid[row, 1], sharex=first)
+        first = first if first is not None else axis
         axis.plot(distance, values, linewidth=1.0)
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
@@ -77,6 +79,7 @@ def plot_run(run: StoredRun, out_path: Path) -> Path:
             axis.axhline(-limit, color="tab:red", linewidth=0.6, linestyle="--")
         if row == 2 and not np.isfinite(values).any():
             axis.text(0.5, 0.5, "no lead", transform=axis.transAxes, ha="center")
+            axis.set_yticks([])
     axis.set_xlabel("distance along the route (m; < 0 = run-up)")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(out_path, dpi=110)
