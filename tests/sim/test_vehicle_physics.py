@@ -143,7 +143,7 @@ def test_snow_cornering_holds_the_lane_at_35_kph_on_the_tightest_arc() -> None:
 def test_snow_cornering_leaves_the_lane_at_50_kph() -> None:
     clearance, exit_s = _drive_town03(50.0, 0.2)
     assert clearance < 0.0
-    assert 144.0 < exit_s < 290.0  # in or just after the arcs (111 m, then 61.9 m radius)
+    assert 206.0 < exit_s < 280.0  # on (or just off the end of) the 61.9 m arc
 
 
 def test_dry_road_holds_50_kph_on_the_same_arc() -> None:

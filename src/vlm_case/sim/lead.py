@@ -9,6 +9,7 @@ acceleration, so it needs no integrator.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 from vlm_case.validation import require_in_range, require_non_negative, require_positive
@@ -70,20 +71,45 @@ class LeadVehicle:
         return p.accel_mps2 if self.speed_mps < p.speed_mps else 0.0
 
     def advance(self, dt_s: float) -> None:
-        """Move the lead on by ``dt_s`` (exact for the profile's constant accelerations)."""
+        """Move the lead on by ``dt_s``, exactly: the step is split at every profile event
+        (reaching the cruise speed, passing the brake trigger, coming to rest)."""
         p = self.parameters
-        if p.profile is LeadProfile.BRAKE_TO_STOP and self.s_m >= self._brake_at_s_m:
-            self.braking = True
-        accel = self.accel_mps2
-        if accel > 0.0:
-            # Accelerate to the target speed, then cruise for the rest of the step.
-            ramp = min(dt_s, (p.speed_mps - self.speed_mps) / accel)
-            self.s_m += self.speed_mps * ramp + 0.5 * accel * ramp**2
-            self.speed_mps += accel * ramp
-            self.s_m += self.speed_mps * (dt_s - ramp)
-        elif accel < 0.0:
-            stop = min(dt_s, self.speed_mps / -accel)
-            self.s_m += self.speed_mps * stop + 0.5 * accel * stop**2
-            self.speed_mps = max(0.0, self.speed_mps + accel * stop)
-        else:
-            self.s_m += self.speed_mps * dt_s
+        remaining = dt_s
+        for _ in range(8):  # at most three events fit in one step; the cap guards round-off
+            if remaining <= 1e-12:
+                break
+            if (
+                p.profile is LeadProfile.BRAKE_TO_STOP
+                and not self.braking
+                and self.s_m >= self._brake_at_s_m - 1e-9
+            ):
+                self.braking = True
+            accel = self.accel_mps2
+            # Time until the next event changes the acceleration.
+            if accel > 0.0:
+                event = (p.speed_mps - self.speed_mps) / accel
+            elif accel < 0.0:
+                event = self.speed_mps / -accel
+            else:
+                event = math.inf
+            if p.profile is LeadProfile.BRAKE_TO_STOP and not self.braking:
+                to_trigger = self._time_to_cover(self._brake_at_s_m - self.s_m, accel)
+                event = min(event, to_trigger)
+            step = min(remaining, max(event, 0.0))
+            self.s_m += self.speed_mps * step + 0.5 * accel * step**2
+            self.speed_mps = max(0.0, self.speed_mps + accel * step)
+            if accel > 0.0 and step == event:
+                self.speed_mps = p.speed_mps  # land exactly on the cruise speed
+            remaining -= step
+
+    def _time_to_cover(self, distance_m: float, accel_mps2: float) -> float:
+        """Time to travel ``distance_m`` from the current speed at a constant acceleration."""
+        if distance_m <= 0.0:
+            return 0.0
+        v = self.speed_mps
+        if accel_mps2 == 0.0:
+            return distance_m / v if v > 0.0 else math.inf
+        disc = v * v + 2.0 * accel_mps2 * distance_m
+        if disc < 0.0:
+            return math.inf
+        return (-v + math.sqrt(disc)) / accel_mps2

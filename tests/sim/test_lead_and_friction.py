@@ -1,0 +1,70 @@
+"""The lead's speed profiles and road friction along the course."""
+
+from __future__ import annotations
+
+import pytest
+
+from vlm_case.sim.friction import FrictionProfile
+from vlm_case.sim.lead import LeadParameters, LeadProfile, LeadVehicle
+from vlm_case.validation import ConfigError
+
+
+def test_constant_speed_lead_accelerates_at_4_mps2_then_holds() -> None:
+    lead = LeadVehicle(LeadParameters(speed_mps=20.0), start_s_m=0.0, brake_at_s_m=1e9)
+    for _ in range(50):  # 2.5 s
+        lead.advance(0.05)
+    assert lead.speed_mps == pytest.approx(10.0)
+    assert lead.s_m == pytest.approx(0.5 * 4.0 * 2.5**2)
+    for _ in range(100):
+        lead.advance(0.05)
+    assert lead.speed_mps == pytest.approx(20.0)
+    assert lead.s_m == pytest.approx(50.0 + 20.0 * 2.5)  # the 5 s ramp covers 50 m, then cruise
+
+
+def test_brake_to_stop_brakes_at_6_mps2_once_past_the_trigger() -> None:
+    parameters = LeadParameters(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=20.0)
+    lead = LeadVehicle(parameters, start_s_m=0.0, brake_at_s_m=200.0)
+    while not lead.braking:
+        lead.advance(0.05)
+    assert lead.speed_mps < 20.0  # braking began inside the step that passed the trigger
+    while lead.speed_mps > 0.0:
+        lead.advance(0.05)
+    # The brake starts exactly at the trigger: the stop is v^2 / (2 b) beyond it.
+    assert lead.s_m == pytest.approx(200.0 + 20.0**2 / 12.0, abs=1e-9)
+    stopped_at = lead.s_m
+    lead.advance(1.0)
+    assert lead.s_m == stopped_at  # stays stopped
+
+
+def test_friction_profile_with_a_wet_patch() -> None:
+    profile = FrictionProfile((0.0, 400.0, 450.0), (0.8, 0.4, 0.8))
+    assert profile.at(0.0) == 0.8
+    assert profile.at(399.9) == 0.8
+    assert profile.at(400.0) == 0.4
+    assert profile.at(449.9) == 0.4
+    assert profile.at(1e6) == 0.8
+    assert FrictionProfile.uniform(0.2).at(-5.0) == 0.2
+
+
+@pytest.mark.parametrize(
+    ("starts", "values", "message"),
+    [
+        ((), (), "same, >0 length"),
+        ((0.0, 10.0), (0.8,), "same, >0 length"),
+        ((0.0,), (0.0,), r"values\[0\]"),
+        ((10.0, 5.0), (0.8, 0.4), "must increase"),
+        ((5.0,), (0.8,), "begin at or before 0"),
+    ],
+)
+def test_bad_friction_profiles_are_rejected(
+    starts: tuple[float, ...], values: tuple[float, ...], message: str
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        FrictionProfile(starts, values)
+
+
+def test_bad_lead_parameters_are_rejected() -> None:
+    with pytest.raises(ValueError, match="speed_mps"):
+        LeadParameters(speed_mps=-1.0)
+    with pytest.raises(ValueError, match="brake_trigger_fraction"):
+        LeadParameters(brake_trigger_fraction=1.5)
