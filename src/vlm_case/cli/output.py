@@ -8,6 +8,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from vlm_case.validation import json_safe
+
 
 @dataclass(frozen=True, slots=True)
 class CommandResult:
@@ -17,20 +19,10 @@ class CommandResult:
     data: dict[str, Any]
 
 
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {key: _json_safe(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(item) for item in value]
-    return value
-
-
 def emit(result: CommandResult, as_json: bool) -> None:
     """Print a result; with ``as_json`` the last line is one JSON object."""
     if as_json:
-        print(json.dumps(_json_safe(result.data), allow_nan=False))
+        print(json.dumps(json_safe(result.data), allow_nan=False))
     else:
         print(result.text)
 

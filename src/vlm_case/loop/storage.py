@@ -8,7 +8,6 @@ the files: a missing column, an unknown outcome or a malformed summary is a clea
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from numpy.typing import NDArray
 
 from vlm_case.loop.episode import LOG_COLUMNS, EpisodeResult
 from vlm_case.loop.outcome import Outcome
-from vlm_case.validation import ConfigError
+from vlm_case.validation import ConfigError, json_safe
 
 FloatArray = NDArray[np.float64]
 
@@ -53,16 +52,6 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(partial, path)
 
 
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {key: _json_safe(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(item) for item in value]
-    return value
-
-
 def write_run(result: EpisodeResult, directory: Path, config: dict[str, Any]) -> Path:
     """Write a run's log, summary and resolved configuration into ``directory``."""
     directory.mkdir(parents=True, exist_ok=True)
@@ -70,7 +59,7 @@ def write_run(result: EpisodeResult, directory: Path, config: dict[str, Any]) ->
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     _atomic_write(directory / LOG_FILE, sink.getvalue().to_pybytes())
-    summary = json.dumps(_json_safe(result.summary()), indent=2, allow_nan=False)
+    summary = json.dumps(json_safe(result.summary()), indent=2, allow_nan=False)
     _atomic_write(directory / SUMMARY_FILE, summary.encode())
     _atomic_write(directory / CONFIG_FILE, yaml.safe_dump(config, sort_keys=False).encode())
     return directory

@@ -71,8 +71,10 @@ class LeadVehicle:
         return p.accel_mps2 if self.speed_mps < p.speed_mps else 0.0
 
     def advance(self, dt_s: float) -> None:
-        """Move the lead on by ``dt_s``, exactly: the step is split at every profile event
-        (reaching the cruise speed, passing the brake trigger, coming to rest)."""
+        """Move the lead on by ``dt_s`` exactly, splitting the step at each profile event.
+
+        The events are reaching the cruise speed, passing the brake trigger and coming to rest.
+        """
         p = self.parameters
         remaining = dt_s
         for _ in range(8):  # at most three events fit in one step; the cap guards round-off
