@@ -15,12 +15,33 @@ if TYPE_CHECKING:
 
 ControllerFactory = Callable[["Route", EpisodeConfig], Controller]
 
+
+def _mpc_factory(variant: str) -> ControllerFactory:
+    def build(route: Route, episode: EpisodeConfig) -> Controller:
+        del route, episode
+        from vlm_case.control.mpc.variants import make_mpc  # loads CasADi
+
+        return make_mpc(variant)
+
+    return build
+
+
 CONTROLLERS: dict[str, ControllerFactory] = {
     "pure-pursuit": lambda route, episode: PurePursuitController(
         route, period_s=episode.control_period_s
     ),
+    **{
+        name: _mpc_factory(name)
+        for name in (
+            "case-mpc",
+            "base-mpc",
+            "fixed-envelope-mpc",
+            "friction-only-mpc",
+            "visibility-only-mpc",
+        )
+    },
 }
-"""Known controllers (the MPCs register here when they land)."""
+"""Known controllers by name."""
 
 
 def build_controller(name: str, route: Route, episode: EpisodeConfig) -> Controller:

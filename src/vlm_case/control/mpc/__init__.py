@@ -1,0 +1,1 @@
+"""VLM-CASE-MPC and the MPC baselines, as configurations of one receding-horizon problem."""

@@ -1,0 +1,128 @@
+"""Parameters of the MPC (SPEC §4, §4a): horizon, weights, limits, solver, envelope mode."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+from vlm_case.envelope.params import EnvelopeConfig, SmoothingWidths
+from vlm_case.validation import (
+    ConfigError,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+
+class SolverKind(enum.StrEnum):
+    """How the nonlinear program is solved."""
+
+    FATROP = "fatrop"
+    IPOPT = "ipopt"
+
+
+@dataclass(frozen=True, slots=True)
+class MpcWeights:
+    """Cost weights (SPEC §4a: lane keeping 20, strong cornering penalty, terminal weight 1)."""
+
+    lateral_offset: float = 20.0
+    heading_error: float = 5.0
+    speed: float = 0.5
+    spacing: float = 0.1
+    accel: float = 0.5
+    steer: float = 5.0
+    accel_rate: float = 2.0
+    steer_rate: float = 200.0
+    corner_quadratic: float = 100.0
+    corner_linear: float = 1000.0
+    path_demand: float = 1000.0
+    slack_linear: float = 1000.0
+    slack_quadratic: float = 100.0
+    terminal: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            require_non_negative(name, getattr(self, name))
+
+
+@dataclass(frozen=True, slots=True)
+class MpcConfig:
+    """One MPC configuration; the variants differ only in the envelope flags.
+
+    Attributes:
+        horizon_steps: N.
+        step_s: discretisation step (N * step_s previews 4 s; 100 m at 90 km/h).
+        use_envelope: impose U_safe (friction circle hard, RSS and lateral rows soft).
+        adapt_friction: use the context's mu (else the nominal mu).
+        adapt_visibility: use the context's o_f (else o_f = 1).
+        nominal_friction: mu assumed when friction is not adapted.
+        corner_share: eta, share of mu g the cornering penalty leaves to lateral demand.
+        accel_min_mps2, accel_max_mps2, steer_max_rad: actuator bounds (hard).
+        jerk_max_mps3, steer_rate_max_radps: rate limits between planned steps (hard).
+        accel_lag_s: first-order actuator lag modelled in the prediction (the plant's).
+        standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
+        follow_range_m: spacing is tracked only while the gap is below this.
+        solver: fatrop (default) or ipopt (the reference).
+        max_iterations, tolerance, mu_init: solver settings.
+        time_budget_s: a solve slower than this is reported (the action is still applied).
+        smoothing: widths of the smooth max/abs inside the envelope rows.
+        weights: the cost weights.
+    """
+
+    horizon_steps: int = 20
+    step_s: float = 0.2
+    use_envelope: bool = True
+    adapt_friction: bool = True
+    adapt_visibility: bool = True
+    nominal_friction: float = 0.8
+    corner_share: float = 0.7
+    accel_min_mps2: float = -8.0
+    accel_max_mps2: float = 3.0
+    steer_max_rad: float = 0.5
+    jerk_max_mps3: float = 10.0
+    steer_rate_max_radps: float = 0.5
+    accel_lag_s: float = 0.2
+    standstill_spacing_m: float = 5.0
+    time_headway_s: float = 1.2
+    follow_range_m: float = 80.0
+    solver: SolverKind = SolverKind.FATROP
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    mu_init: float = 1e-2
+    time_budget_s: float = 0.05
+    smoothing: SmoothingWidths = field(
+        default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.1)
+    )
+    weights: MpcWeights = field(default_factory=MpcWeights)
+
+    def __post_init__(self) -> None:
+        if self.horizon_steps < 2:
+            raise ConfigError("horizon_steps: must be >= 2")
+        for name in (
+            "step_s",
+            "accel_max_mps2",
+            "steer_max_rad",
+            "jerk_max_mps3",
+            "steer_rate_max_radps",
+            "accel_lag_s",
+            "follow_range_m",
+            "tolerance",
+            "mu_init",
+            "time_budget_s",
+        ):
+            require_positive(name, getattr(self, name))
+        require_positive("-accel_min_mps2", -self.accel_min_mps2)
+        require_in_range("nominal_friction", self.nominal_friction, 0.0, 1.0, low_inclusive=False)
+        require_in_range("corner_share", self.corner_share, 0.0, 1.0, low_inclusive=False)
+        require_non_negative("standstill_spacing_m", self.standstill_spacing_m)
+        require_non_negative("time_headway_s", self.time_headway_s)
+        if self.max_iterations < 1:
+            raise ConfigError("max_iterations: must be >= 1")
+        if not isinstance(self.solver, SolverKind):
+            raise ConfigError(f"solver: expected one of {', '.join(SolverKind)}")
+
+    def envelope_for_mpc(self, envelope: EnvelopeConfig) -> EnvelopeConfig:
+        """The envelope with this MPC's smoothing widths (for the solver's rows)."""
+        from dataclasses import replace
+
+        return replace(envelope, smoothing=self.smoothing)

@@ -1,0 +1,269 @@
+"""The MPC as a :class:`~vlm_case.control.base.Controller`: VLM-CASE-MPC and its baselines.
+
+Each control step:
+
+1. theta in use: the context's mu and o_f, or the nominal values for what is not adapted.
+2. The initial state from the observation, the curvature at the arc lengths the previous
+   plan predicts (the current speed on the first step) and the largest curvature ahead of
+   every stage (for the shared-budget braking).
+3. Speed reference: the lead's speed while following within the follow range, the target
+   speed otherwise (never above the target).
+4. Solve, warm-started from the previous solution shifted by one step.
+5. Apply the first action if the solver converged or stopped at a primal-feasible point;
+   otherwise apply the fallback: brake at the envelope's b(mu) while holding the lane, passed
+   through the safety filter so that it lies in U_safe.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
+from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.problem import NU, NX, MpcProblem, build_problem
+from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
+from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.safety_filter import filter_action
+
+FEASIBILITY_TOL = 1e-4
+"""A non-converged iterate whose constraint violation is below this is still applied."""
+
+NO_LEAD_GAP_M = 1000.0
+"""Gap used in the prediction without a lead (its rows are switched off by a flag)."""
+
+MAX_OBSERVABILITY = 1.0 - 1e-9
+"""o_f is kept just below 1 so the margin's (1 - o_f)^alpha stays differentiable."""
+
+
+class MpcController:
+    """A receding-horizon controller over the envelope (see module docstring).
+
+    Args:
+        name: the controller's name in logs (e.g. ``"case-mpc"``).
+        config: the MPC configuration (the variant's flags included).
+        envelope: envelope parameters shared with the monitor.
+    """
+
+    def __init__(self, name: str, config: MpcConfig, envelope: EnvelopeConfig | None = None):
+        self.name = name
+        self.config = config
+        self.envelope = envelope if envelope is not None else EnvelopeConfig()
+        self._problem: MpcProblem = build_problem(config, self.envelope)
+        self._previous: np.ndarray | None = None
+        self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_command = (0.0, 0.0)
+
+    def reset(self) -> None:
+        """Forget the warm start and the last command."""
+        self._previous = None
+        self._multipliers = None
+        self._last_command = (0.0, 0.0)
+
+    def theta_in_use(self, theta: EnvelopeParameters) -> EnvelopeParameters:
+        """The parameters this variant plans with."""
+        friction = (
+            theta.friction_coeff if self.config.adapt_friction else (self.config.nominal_friction)
+        )
+        observability = theta.observability if self.config.adapt_visibility else 1.0
+        return EnvelopeParameters(friction, observability)
+
+    def _stage_curvatures(self, observation: Observation) -> tuple[np.ndarray, np.ndarray]:
+        n, dt = self.config.horizon_steps, self.config.step_s
+        if self._previous is not None:
+            speeds = np.array(
+                [self._previous[self._problem.stage_slice(k).start + 2] for k in range(1, n + 1)]
+            )
+        else:
+            speeds = np.full(n, observation.speed_mps)
+        travel = np.concatenate([[0.0], np.cumsum(np.maximum(speeds[:-1], 0.0) * dt)])
+        stage_s = observation.s_m + travel
+        curvature = np.interp(stage_s, observation.preview_s_m, observation.preview_curvature_1pm)
+        ahead = np.abs(observation.preview_curvature_1pm)
+        curvature_max = np.array(
+            [ahead[observation.preview_s_m >= s - 1e-9].max(initial=0.0) for s in stage_s]
+        )
+        return curvature, curvature_max
+
+    def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
+        problem = self._problem
+        if self._previous is None:
+            guess = np.zeros(problem.n_variables)
+            for k in range(self.config.horizon_steps + 1):
+                start = problem.stage_slice(k).start
+                guess[start : start + NX] = x0
+            return guess
+        # Shift by one stage; repeat the last stage; the first state is the measurement.
+        stride = NX + NU
+        shifted = np.concatenate([self._previous[stride:], self._previous[-(NX + NU) :]])
+        shifted = shifted[: problem.n_variables]
+        shifted[:NX] = x0
+        return shifted
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        """Solve the MPC for one control step (see module docstring)."""
+        start = time.perf_counter()
+        used = self.theta_in_use(theta)
+        config, problem = self.config, self._problem
+        follow = observation.lead_valid and observation.gap_m < config.follow_range_m
+        speed_ref = observation.target_speed_mps
+        if follow:
+            speed_ref = min(speed_ref, observation.lead_speed_mps)
+        gap = observation.gap_m if observation.lead_valid else NO_LEAD_GAP_M
+        relative = (
+            observation.lead_speed_mps - observation.speed_mps if observation.lead_valid else 0.0
+        )
+        x0 = np.array(
+            [
+                observation.lateral_offset_m,
+                observation.heading_error_rad,
+                observation.speed_mps,
+                gap,
+                relative,
+                observation.accel_mps2,
+                self._last_command[0],
+                self._last_command[1],
+            ]
+        )
+        if not np.isfinite(x0).all():
+            return self._fallback(observation, used, start, "observation is not finite")
+        curvature, curvature_max = self._stage_curvatures(observation)
+        parameters = problem.layout.pack(
+            x0,
+            curvature,
+            curvature_max,
+            used.friction_coeff,
+            min(used.observability, MAX_OBSERVABILITY),
+            speed_ref,
+            float(observation.lead_valid),
+            float(follow),
+            observation.lane_width_m,
+        )
+        arguments = {
+            "x0": self._initial_guess(x0),
+            "p": parameters,
+            "lbx": problem.lbx,
+            "ubx": problem.ubx,
+            "lbg": problem.lbg,
+            "ubg": problem.ubg,
+        }
+        if self._multipliers is not None:
+            arguments["lam_x0"], arguments["lam_g0"] = self._multipliers
+        try:
+            result = problem.solver(**arguments)
+        except RuntimeError as error:
+            return self._fallback(observation, used, start, f"solver error: {error}")
+        stats = problem.solver.stats()
+        solution = np.asarray(result["x"]).ravel()
+        constraints = np.asarray(result["g"]).ravel()
+        violation = float(
+            np.max(np.maximum(problem.lbg - constraints, constraints - problem.ubg), initial=0.0)
+        )
+        iterations = int(stats.get("iter_count", 0))
+        status = str(stats.get("return_status", "unknown"))
+        usable = bool(stats.get("success", False)) or violation < FEASIBILITY_TOL
+        if not usable or not np.isfinite(solution).all():
+            self._previous = None
+            self._multipliers = None
+            reason = f"solver status {status}, violation {violation:.2e}"
+            return self._fallback(observation, used, start, reason, iterations, status)
+        self._previous = solution
+        self._multipliers = (
+            np.asarray(result["lam_x"]).ravel(),
+            np.asarray(result["lam_g"]).ravel(),
+        )
+        accel, steer = float(solution[NX]), float(solution[NX + 1])
+        self._last_command = (accel, steer)
+        slack = float(
+            sum(
+                solution[problem.stage_slice(k).start + NX + j]
+                for k in range(config.horizon_steps)
+                for j in (2, 3, 4)
+            )
+        )
+        elapsed = time.perf_counter() - start
+        return ControlOutput(
+            accel_mps2=accel,
+            steer_rad=steer,
+            diagnostics=ControlDiagnostics(
+                solve_time_s=elapsed,
+                iterations=iterations,
+                status=status,
+                slack_used=slack,
+                fallback=False,
+                reason="" if elapsed <= config.time_budget_s else "over the time budget",
+                active_constraints=self._active_first_stage(constraints),
+            ),
+        )
+
+    def _active_first_stage(self, constraints: np.ndarray) -> tuple[str, ...]:
+        problem = self._problem
+        active = []
+        for index, name in enumerate(problem.constraint_names):
+            if name.startswith(("dyn", "init")) or not name.endswith("0"):
+                continue
+            if (
+                min(
+                    constraints[index] - problem.lbg[index], problem.ubg[index] - constraints[index]
+                )
+                < 1e-6
+            ):
+                active.append(name)
+        return tuple(active)
+
+    def _fallback(
+        self,
+        observation: Observation,
+        theta: EnvelopeParameters,
+        start: float,
+        reason: str,
+        iterations: int = 0,
+        status: str = "fallback",
+    ) -> ControlOutput:
+        """Brake at b(mu) while holding the lane, filtered into U_safe."""
+        speed = observation.speed_mps if math.isfinite(observation.speed_mps) else 0.0
+        e_y = observation.lateral_offset_m if math.isfinite(observation.lateral_offset_m) else 0.0
+        e_psi = (
+            observation.heading_error_rad if math.isfinite(observation.heading_error_rad) else 0.0
+        )
+        curvature = float(observation.preview_curvature_1pm[0])
+        state = LaneState(
+            lateral_offset_m=e_y,
+            heading_error_rad=e_psi,
+            speed_mps=max(speed, 0.0),
+            gap_m=observation.gap_m
+            if observation.lead_valid and math.isfinite(observation.gap_m)
+            else math.inf,
+            lead_speed_mps=max(observation.lead_speed_mps, 0.0),
+            lane_width_m=observation.lane_width_m,
+            curvature_ahead_1pm=float(np.max(np.abs(observation.preview_curvature_1pm))),
+        )
+        braking = float(
+            evaluate_envelope(state, Action(0.0, 0.0), theta, self.envelope).braking_mps2
+        )
+        hold = math.atan(self.envelope.wheelbase_m * curvature) - 0.1 * e_y - 0.5 * e_psi
+        hold = max(-self.config.steer_max_rad, min(self.config.steer_max_rad, hold))
+        safe = filter_action(state, Action(-braking, hold), theta, self.envelope)
+        accel = max(self.config.accel_min_mps2, min(self.config.accel_max_mps2, safe.accel_mps2))
+        steer = max(-self.config.steer_max_rad, min(self.config.steer_max_rad, safe.steer_rad))
+        self._last_command = (accel, steer)
+        return ControlOutput(
+            accel_mps2=accel,
+            steer_rad=steer,
+            diagnostics=ControlDiagnostics(
+                solve_time_s=time.perf_counter() - start,
+                iterations=iterations,
+                status=status,
+                fallback=True,
+                reason=reason,
+            ),
+        )
+
+
+def with_solver(config: MpcConfig, **changes: object) -> MpcConfig:
+    """A copy of ``config`` with some fields changed (e.g. the solver)."""
+    return replace(config, **changes)  # type: ignore[arg-type]

@@ -1,0 +1,281 @@
+"""The MPC's nonlinear program, written stage by stage for fatrop's structure detection.
+
+Prediction model: the paper's kinematic bicycle in the lane frame (Eq. 16) with the actuator
+lag of SPEC §4a as a state, discretised by forward Euler at ``step_s``:
+
+    e_y+   = e_y + dt v sin(e_psi)
+    e_psi+ = e_psi + dt (v tan(delta) / L - v cos(e_psi) kappa_k)
+    v+     = v + dt a_act          s+  = s + dt dv          dv+ = dv - dt a_act
+    a_act+ = a_act + dt (a - a_act) / T
+    a_prev+ = a,  delta_prev+ = delta         (for the rate terms)
+
+Decision variables, stage by stage: ``x_k = [e_y, e_psi, v, s, dv, a_act, a_prev, delta_prev]``
+and ``u_k = [a, delta, slack_lon, slack_left, slack_right, corner_excess, path_excess]``; the
+last five are slacks that turn max(0, .) penalties into smooth constraints. Constraints per
+stage, in order: the dynamics ``x_{k+1} - F(x_k, u_k) = 0`` (the initial state at k = 0), the
+rate limits, the cornering and path-demand slacks, and, with the envelope on, the hard friction
+circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as the monitor).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.envelope.casadi_twin import CASADI
+from vlm_case.envelope.envelope import envelope_terms
+from vlm_case.envelope.longitudinal import observability_margin_m
+from vlm_case.envelope.params import EnvelopeConfig
+
+NX = 8
+NU = 7
+STATE = ("e_y", "e_psi", "v", "s", "dv", "a_act", "a_prev", "delta_prev")
+CONTROL = ("a", "delta", "slack_lon", "slack_left", "slack_right", "corner", "path")
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Where each parameter sits in the NLP's parameter vector."""
+
+    horizon: int
+
+    @property
+    def size(self) -> int:
+        return NX + 2 * self.horizon + 6
+
+    def pack(
+        self,
+        x0: np.ndarray,
+        curvature: np.ndarray,
+        curvature_max: np.ndarray,
+        friction: float,
+        observability: float,
+        speed_ref: float,
+        lead_flag: float,
+        follow_flag: float,
+        lane_width: float,
+    ) -> np.ndarray:
+        """The parameter vector for one solve."""
+        return np.concatenate(
+            [
+                x0,
+                curvature,
+                curvature_max,
+                [friction, observability, speed_ref, lead_flag, follow_flag, lane_width],
+            ]
+        )
+
+
+@dataclass(frozen=True)
+class MpcProblem:
+    """A built NLP solver with the bounds and layout needed to call it."""
+
+    solver: ca.Function
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    layout: ParameterLayout
+    n_variables: int
+    constraint_names: tuple[str, ...]
+
+    def stage_slice(self, k: int) -> slice:
+        """Indices of [x_k, u_k] (or x_N) in the decision vector."""
+        start = k * (NX + NU)
+        return slice(start, start + (NX + NU if k < self.layout.horizon else NX))
+
+
+def _dynamics(x: Any, u: Any, curvature: Any, config: MpcConfig, wheelbase_m: float) -> Any:
+    dt = config.step_s
+    e_y, e_psi, v, s, dv, a_act = (x[i] for i in range(6))
+    accel, steer = u[0], u[1]
+    return ca.vertcat(
+        e_y + dt * v * ca.sin(e_psi),
+        e_psi + dt * (v * ca.tan(steer) / wheelbase_m - v * ca.cos(e_psi) * curvature),
+        v + dt * a_act,
+        s + dt * dv,
+        dv - dt * a_act,
+        a_act + dt * (accel - a_act) / config.accel_lag_s,
+        accel,
+        steer,
+    )
+
+
+def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
+    """Build the NLP solver for one MPC configuration (see module docstring)."""
+    n = config.horizon_steps
+    weights = config.weights
+    rows = config.envelope_for_mpc(envelope)
+    layout = ParameterLayout(n)
+    p = ca.SX.sym("p", layout.size)
+    x0 = p[:NX]
+    curvature = p[NX : NX + n]
+    curvature_max = p[NX + n : NX + 2 * n]
+    friction, observability, speed_ref, lead_flag, follow_flag, lane_width = (
+        p[NX + 2 * n + i] for i in range(6)
+    )
+    limit = rows.friction_margin * friction * rows.gravity_mps2
+
+    xs = [ca.SX.sym(f"x{k}", NX) for k in range(n + 1)]
+    us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
+    variables: list[Any] = []
+    lbx: list[float] = []
+    ubx: list[float] = []
+    inf = float("inf")
+    u_low = [config.accel_min_mps2, -config.steer_max_rad, 0.0, 0.0, 0.0, 0.0, 0.0]
+    u_high = [config.accel_max_mps2, config.steer_max_rad, inf, inf, inf, inf, inf]
+    for k in range(n + 1):
+        variables.append(xs[k])
+        lbx += [-inf] * NX
+        ubx += [inf] * NX
+        if k < n:
+            variables.append(us[k])
+            lbx += u_low
+            ubx += u_high
+
+    constraints: list[Any] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
+    equality: list[bool] = []
+    names: list[str] = []
+
+    def add(expr: Any, low: float, high: float, name: str) -> None:
+        constraints.append(expr)
+        lbg.append(low)
+        ubg.append(high)
+        equality.append(low == high)
+        names.append(name)
+
+    def spacing_target(v: Any) -> Any:
+        margin = observability_margin_m(v, observability, rows, CASADI)
+        return config.standstill_spacing_m + config.time_headway_s * v + margin
+
+    def tracking(x: Any) -> Any:
+        e_y, e_psi, v, s = x[0], x[1], x[2], x[3]
+        return (
+            weights.lateral_offset * e_y**2
+            + weights.heading_error * e_psi**2
+            + weights.speed * (v - speed_ref) ** 2
+            + follow_flag * weights.spacing * (s - spacing_target(v)) ** 2
+        )
+
+    cost = 0
+    for k in range(n):
+        x, u = xs[k], us[k]
+        e_y, e_psi, v, s, dv, a_act, a_prev, d_prev = (x[i] for i in range(NX))
+        accel, steer, slack_lon, slack_left, slack_right, corner, path = (u[i] for i in range(NU))
+        # 1. Dynamics (and the initial state), as fatrop expects them.
+        next_state = _dynamics(x, u, curvature[k], config, rows.wheelbase_m)
+        for i in range(NX):
+            add(xs[k + 1][i] - next_state[i], 0.0, 0.0, f"dyn{k}_{STATE[i]}")
+        if k == 0:
+            for i in range(NX):
+                add(x[i] - x0[i], 0.0, 0.0, f"init_{STATE[i]}")
+        # 2. Rate limits (the first step may jump from the last applied command).
+        add(
+            steer - d_prev,
+            -config.steer_rate_max_radps * config.step_s,
+            config.steer_rate_max_radps * config.step_s,
+            f"steer_rate{k}",
+        )
+        if k > 0:
+            add(
+                accel - a_prev,
+                -config.jerk_max_mps3 * config.step_s,
+                config.jerk_max_mps3 * config.step_s,
+                f"jerk{k}",
+            )
+        # 3. Cornering penalty and path-demand term as slack constraints (SPEC §4a.3-4).
+        demand = v**2 * ca.fabs(curvature[k])
+        add(
+            corner - (demand - config.corner_share * friction * rows.gravity_mps2),
+            0.0,
+            inf,
+            f"corner{k}",
+        )
+        add(path - (a_act**2 + demand**2 - limit**2), 0.0, inf, f"path{k}")
+        # 4. The envelope: friction circle hard, RSS and lateral rows softened.
+        if config.use_envelope:
+            terms = envelope_terms(
+                lateral_offset_m=e_y,
+                heading_error_rad=e_psi,
+                speed_mps=v,
+                gap_m=s,
+                lead_speed_mps=ca.fmax(v + dv, 0.0),
+                lane_width_m=lane_width,
+                curvature_ahead_1pm=curvature_max[k],
+                accel_mps2=a_act,
+                steer_rad=steer,
+                friction_coeff=friction,
+                observability=observability,
+                config=rows,
+                ops=CASADI,
+            )
+            accel_next = a_act + config.step_s * (accel - a_act) / config.accel_lag_s
+            add(accel_next**2 + terms.lateral_accel_mps2**2 - limit**2, -inf, 0.0, f"fric{k}")
+            add(lead_flag * (terms.d_lon_m - s) - slack_lon, -inf, 0.0, f"rss{k}")
+            add(terms.drift_left_m - terms.clearance_left_m - slack_left, -inf, 0.0, f"latL{k}")
+            add(terms.drift_right_m - terms.clearance_right_m - slack_right, -inf, 0.0, f"latR{k}")
+        # 5. Stage cost.
+        slacks = slack_lon + slack_left + slack_right
+        cost += (
+            tracking(x)
+            + weights.accel * accel**2
+            + weights.steer * steer**2
+            + weights.accel_rate * (accel - a_prev) ** 2
+            + weights.steer_rate * (steer - d_prev) ** 2
+            + weights.corner_quadratic * corner**2
+            + weights.corner_linear * corner
+            + weights.path_demand * path
+            + weights.slack_linear * slacks
+            + weights.slack_quadratic * (slack_lon**2 + slack_left**2 + slack_right**2)
+        )
+    cost += weights.terminal * tracking(xs[n])
+
+    nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
+    if config.solver is SolverKind.FATROP:
+        options: dict[str, Any] = {
+            "expand": True,
+            "structure_detection": "auto",
+            "equality": equality,
+            "print_time": False,
+            "calc_lam_p": False,
+            "fatrop": {
+                "print_level": 0,
+                "max_iter": config.max_iterations,
+                "tol": config.tolerance,
+                "mu_init": config.mu_init,
+            },
+        }
+        solver = ca.nlpsol("case_mpc", "fatrop", nlp, options)
+    else:
+        options = {
+            "expand": True,
+            "print_time": False,
+            "calc_lam_p": False,
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": config.max_iterations,
+                "tol": config.tolerance,
+                "mu_init": config.mu_init,
+                "warm_start_init_point": "yes",
+                "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6,
+            },
+        }
+        solver = ca.nlpsol("case_mpc", "ipopt", nlp, options)
+    return MpcProblem(
+        solver=solver,
+        lbx=np.asarray(lbx),
+        ubx=np.asarray(ubx),
+        lbg=np.asarray(lbg),
+        ubg=np.asarray(ubg),
+        layout=layout,
+        n_variables=len(lbx),
+        constraint_names=tuple(names),
+    )
