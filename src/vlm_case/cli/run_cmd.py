@@ -8,7 +8,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.conditions import CONDITIONS
-from vlm_case.loop.controllers import CONTROLLERS, build_controller
+from vlm_case.loop.controllers import CONTROLLERS, SOLVERS, build_controller
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import to_plain
@@ -25,6 +25,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--speed-kph", type=finite_float, required=True, help="ego target (N) or lead speed (L, C)"
     )
     run.add_argument("--controller", default="pure-pursuit", choices=sorted(CONTROLLERS))
+    run.add_argument(
+        "--solver", default=None, choices=SOLVERS, help="the MPC's solver (default fatrop)"
+    )
     run.add_argument("--seed", type=int, default=0)
     run.add_argument(
         "--route-csv",
@@ -59,7 +62,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 
     scenario = make_scenario(args.town, args.scenario, args.speed_kph, config.mapping)
     route = load_route(scenario.town) if args.route_csv is None else load_route_csv(args.route_csv)
-    controller = build_controller(args.controller, route, config.episode)
+    controller = build_controller(args.controller, route, config.episode, args.solver)
     setup = LoopSetup(config.episode, config.vehicle, config.envelope, config.mapping)
     result = run_episode(scenario, controller, seed=args.seed, setup=setup, route=route)
     write_run(result, args.out, to_plain(config))

@@ -13,43 +13,56 @@ from vlm_case.validation import InvalidInputError
 if TYPE_CHECKING:
     from vlm_case.sim.route import Route
 
-ControllerFactory = Callable[["Route", EpisodeConfig], Controller]
+ControllerFactory = Callable[["Route", EpisodeConfig, str | None], Controller]
+
+
+MPC_VARIANT_NAMES = (
+    "case-mpc",
+    "base-mpc",
+    "fixed-envelope-mpc",
+    "friction-only-mpc",
+    "visibility-only-mpc",
+)
+"""The MPC variants (``vlm_case.control.mpc.variants.VARIANTS``, named here without CasADi)."""
 
 
 def _mpc_factory(variant: str) -> ControllerFactory:
-    def build(route: Route, episode: EpisodeConfig) -> Controller:
+    def build(route: Route, episode: EpisodeConfig, solver: str | None) -> Controller:
         del route, episode
-        from vlm_case.control.mpc.variants import make_mpc  # loads CasADi
+        from vlm_case.control.mpc.config import MpcConfig, SolverKind  # loads CasADi
+        from vlm_case.control.mpc.variants import make_mpc
 
-        return make_mpc(variant)
+        config = MpcConfig() if solver is None else MpcConfig(solver=SolverKind(solver))
+        return make_mpc(variant, config)
 
     return build
 
 
+def _pure_pursuit(route: Route, episode: EpisodeConfig, solver: str | None) -> Controller:
+    if solver is not None:
+        raise InvalidInputError("pure-pursuit has no solver to choose")
+    return PurePursuitController(route, period_s=episode.control_period_s)
+
+
 CONTROLLERS: dict[str, ControllerFactory] = {
-    "pure-pursuit": lambda route, episode: PurePursuitController(
-        route, period_s=episode.control_period_s
-    ),
-    **{
-        name: _mpc_factory(name)
-        for name in (
-            "case-mpc",
-            "base-mpc",
-            "fixed-envelope-mpc",
-            "friction-only-mpc",
-            "visibility-only-mpc",
-        )
-    },
+    "pure-pursuit": _pure_pursuit,
+    **{name: _mpc_factory(name) for name in MPC_VARIANT_NAMES},
 }
 """Known controllers by name."""
 
 
-def build_controller(name: str, route: Route, episode: EpisodeConfig) -> Controller:
-    """A fresh controller for one course, by name."""
+SOLVERS = ("fatrop", "ipopt")
+"""Solver modes of the MPC controllers (RTI-SQP with HPIPM is still to come)."""
+
+
+def build_controller(
+    name: str, route: Route, episode: EpisodeConfig, solver: str | None = None
+) -> Controller:
+    """A fresh controller for one course, by name (``solver`` picks the MPC's solver)."""
     try:
         factory = CONTROLLERS[name]
     except KeyError:
         raise InvalidInputError(
             f"unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}"
         ) from None
-    return factory(route, episode)
+    return factory(route, episode, solver)

@@ -65,6 +65,10 @@ class MpcConfig:
         solver: fatrop (default) or ipopt (the reference).
         max_iterations, tolerance, mu_init: solver settings.
         time_budget_s: a solve slower than this is reported (the action is still applied).
+        braking_floor_mps2: the braking floor of the envelope rows in the solver. The monitor
+            keeps the envelope's own (0.1 m/s^2); in the solver a higher floor bounds d_lon's
+            growth (v^2 / 2b) in predicted states that are already past the friction limit
+            of a curve ahead, which otherwise swamps the cost and stalls the solver.
         smoothing: widths of the smooth max/abs inside the envelope rows.
         weights: the cost weights.
     """
@@ -90,8 +94,9 @@ class MpcConfig:
     tolerance: float = 1e-6
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
+    braking_floor_mps2: float = 0.5
     smoothing: SmoothingWidths = field(
-        default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.1)
+        default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )
     weights: MpcWeights = field(default_factory=MpcWeights)
 
@@ -122,7 +127,11 @@ class MpcConfig:
             raise ConfigError(f"solver: expected one of {', '.join(SolverKind)}")
 
     def envelope_for_mpc(self, envelope: EnvelopeConfig) -> EnvelopeConfig:
-        """The envelope with this MPC's smoothing widths (for the solver's rows)."""
+        """The envelope as the solver's rows use it: smoothed, with the solver's braking floor."""
         from dataclasses import replace
 
-        return replace(envelope, smoothing=self.smoothing)
+        return replace(
+            envelope,
+            smoothing=self.smoothing,
+            braking_floor_mps2=max(envelope.braking_floor_mps2, self.braking_floor_mps2),
+        )

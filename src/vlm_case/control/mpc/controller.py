@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -30,8 +29,10 @@ from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
 
-FEASIBILITY_TOL = 1e-4
-"""A non-converged iterate whose constraint violation is below this is still applied."""
+FEASIBILITY_TOL = 1e-2
+"""A non-converged iterate whose hard constraints (dynamics, friction circle, rate limits) are
+violated by less than this is still applied: its plan is physically consistent, only not
+optimal. The softened RSS and lateral rows do not count (their slack is free)."""
 
 NO_LEAD_GAP_M = 1000.0
 """Gap used in the prediction without a lead (its rows are switched off by a flag)."""
@@ -72,7 +73,16 @@ class MpcController:
         observability = theta.observability if self.config.adapt_visibility else 1.0
         return EnvelopeParameters(friction, observability)
 
-    def _stage_curvatures(self, observation: Observation) -> tuple[np.ndarray, np.ndarray]:
+    def _stage_curvatures(
+        self, observation: Observation, friction: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Curvature at each stage, and the largest |curvature| over its stopping distance.
+
+        The braking the RSS distance may assume is what the friction circle leaves after the
+        curve the car would brake through, so the window is the stopping distance at the
+        stage's predicted speed (response distance plus v^2 / (2 f_m mu g)), not the whole
+        preview: a tight curve 150 m ahead does not limit a stop that ends in 80 m.
+        """
         n, dt = self.config.horizon_steps, self.config.step_s
         if self._previous is not None:
             speeds = np.array(
@@ -80,12 +90,26 @@ class MpcController:
             )
         else:
             speeds = np.full(n, observation.speed_mps)
-        travel = np.concatenate([[0.0], np.cumsum(np.maximum(speeds[:-1], 0.0) * dt)])
+        speeds = np.maximum(speeds, 0.0)
+        travel = np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt)])
         stage_s = observation.s_m + travel
-        curvature = np.interp(stage_s, observation.preview_s_m, observation.preview_curvature_1pm)
-        ahead = np.abs(observation.preview_curvature_1pm)
+        preview_s, preview_k = observation.preview_s_m, observation.preview_curvature_1pm
+        curvature = np.interp(stage_s, preview_s, preview_k)
+        limit = self.envelope.friction_margin * friction * self.envelope.gravity_mps2
+        reach = speeds * self.envelope.response_time_lon_s + speeds**2 / (2.0 * limit) + 5.0
+        magnitude = np.abs(preview_k)
         curvature_max = np.array(
-            [ahead[observation.preview_s_m >= s - 1e-9].max(initial=0.0) for s in stage_s]
+            [
+                max(
+                    abs(float(curvature[k])),
+                    float(
+                        magnitude[
+                            (preview_s >= stage_s[k]) & (preview_s <= stage_s[k] + reach[k])
+                        ].max(initial=0.0)
+                    ),
+                )
+                for k in range(n)
+            ]
         )
         return curvature, curvature_max
 
@@ -131,7 +155,7 @@ class MpcController:
         )
         if not np.isfinite(x0).all():
             return self._fallback(observation, used, start, "observation is not finite")
-        curvature, curvature_max = self._stage_curvatures(observation)
+        curvature, curvature_max = self._stage_curvatures(observation, used.friction_coeff)
         parameters = problem.layout.pack(
             x0,
             curvature,
@@ -160,9 +184,8 @@ class MpcController:
         stats = problem.solver.stats()
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
-        violation = float(
-            np.max(np.maximum(problem.lbg - constraints, constraints - problem.ubg), initial=0.0)
-        )
+        excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
+        violation = float(np.max(excess[problem.hard_rows], initial=0.0))
         iterations = int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
         usable = bool(stats.get("success", False)) or violation < FEASIBILITY_TOL
@@ -240,7 +263,7 @@ class MpcController:
             else math.inf,
             lead_speed_mps=max(observation.lead_speed_mps, 0.0),
             lane_width_m=observation.lane_width_m,
-            curvature_ahead_1pm=float(np.max(np.abs(observation.preview_curvature_1pm))),
+            curvature_ahead_1pm=abs(curvature),  # the braking available here, now
         )
         braking = float(
             evaluate_envelope(state, Action(0.0, 0.0), theta, self.envelope).braking_mps2
@@ -262,8 +285,3 @@ class MpcController:
                 reason=reason,
             ),
         )
-
-
-def with_solver(config: MpcConfig, **changes: object) -> MpcConfig:
-    """A copy of ``config`` with some fields changed (e.g. the solver)."""
-    return replace(config, **changes)  # type: ignore[arg-type]

@@ -83,6 +83,15 @@ class MpcProblem:
     n_variables: int
     constraint_names: tuple[str, ...]
 
+    @property
+    def hard_rows(self) -> np.ndarray:
+        """Indices of the constraints that must hold (not the slackened envelope rows)."""
+        soft = ("rss", "latL", "latR", "corner", "path")
+        return np.array(
+            [i for i, name in enumerate(self.constraint_names) if not name.startswith(soft)],
+            dtype=np.intp,
+        )
+
     def stage_slice(self, k: int) -> slice:
         """Indices of [x_k, u_k] (or x_N) in the decision vector."""
         start = k * (NX + NU)

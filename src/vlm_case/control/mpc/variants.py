@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.mpc.controller import MpcController
@@ -42,4 +42,10 @@ def make_mpc(
             f"unknown MPC variant {name!r}; known: {', '.join(VARIANTS)}"
         ) from None
     base = config if config is not None else MpcConfig()
-    return MpcController(name, replace(base, **flags), envelope)
+    configured = replace(
+        base,
+        use_envelope=flags.use_envelope,
+        adapt_friction=flags.adapt_friction,
+        adapt_visibility=flags.adapt_visibility,
+    )
+    return MpcController(name, configured, envelope)
