@@ -1,0 +1,159 @@
+"""VLM-CASE-MPC and its variants: unit behaviour, bad input, and the solvers' agreement."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import Observation
+from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.control.mpc.variants import VARIANTS, make_mpc
+
+PREVIEW = np.arange(0.0, 151.0, 5.0)
+
+
+def _observation(**changes: object) -> Observation:
+    values: dict[str, object] = {
+        "time_s": 0.0,
+        "s_m": 100.0,
+        "lateral_offset_m": 0.0,
+        "heading_error_rad": 0.0,
+        "speed_mps": 20.0,
+        "accel_mps2": 0.0,
+        "steer_rad": 0.0,
+        "x_m": 0.0,
+        "y_m": 0.0,
+        "yaw_rad": 0.0,
+        "lane_width_m": 3.5,
+        "preview_s_m": 100.0 + PREVIEW,
+        "preview_curvature_1pm": np.zeros_like(PREVIEW),
+        "target_speed_mps": 25.0,
+        "lead_valid": False,
+        "gap_m": math.inf,
+        "lead_speed_mps": 0.0,
+    }
+    values.update(changes)
+    return Observation(**values)  # type: ignore[arg-type]
+
+
+DRY = EnvelopeParameters(0.8, 1.0)
+SNOW = EnvelopeParameters(0.2, 5 / 6)
+
+
+@pytest.fixture(scope="module")
+def case_mpc():  # type: ignore[no-untyped-def]
+    return make_mpc("case-mpc")
+
+
+def test_free_road_accelerates_toward_the_target(case_mpc) -> None:  # type: ignore[no-untyped-def]
+    case_mpc.reset()
+    output = case_mpc.act(_observation(), DRY)
+    assert output.accel_mps2 > 0.5
+    assert not output.diagnostics.fallback
+    assert output.diagnostics.iterations > 0
+    assert output.diagnostics.status
+
+
+def test_snowy_curve_ahead_makes_it_brake_before_the_curve(case_mpc) -> None:  # type: ignore[no-untyped-def]
+    curve = np.where(PREVIEW > 40.0, 1 / 195.5, 0.0)
+    observation = _observation(speed_mps=25.0, preview_curvature_1pm=curve)
+    case_mpc.reset()
+    snowy = case_mpc.act(observation, SNOW)
+    case_mpc.reset()
+    dry = case_mpc.act(observation, DRY)
+    assert snowy.accel_mps2 < -0.5
+    assert dry.accel_mps2 > snowy.accel_mps2
+
+
+def test_variants_plan_with_their_own_theta() -> None:
+    fixed = make_mpc("fixed-envelope-mpc")
+    assert fixed.theta_in_use(SNOW) == EnvelopeParameters(0.8, 1.0)
+    friction_only = make_mpc("friction-only-mpc")
+    assert friction_only.theta_in_use(SNOW) == EnvelopeParameters(0.2, 1.0)
+    visibility_only = make_mpc("visibility-only-mpc")
+    assert visibility_only.theta_in_use(SNOW).friction_coeff == 0.8
+    assert visibility_only.theta_in_use(SNOW).observability == pytest.approx(5 / 6)
+    base = make_mpc("base-mpc")
+    assert not base.config.use_envelope
+    assert not any(
+        name.startswith(("rss", "fric", "lat")) for name in base._problem.constraint_names
+    )
+    assert set(VARIANTS) == {
+        "case-mpc",
+        "base-mpc",
+        "fixed-envelope-mpc",
+        "friction-only-mpc",
+        "visibility-only-mpc",
+    }
+
+
+def test_nan_observation_gives_the_fallback_never_nan(case_mpc) -> None:  # type: ignore[no-untyped-def]
+    case_mpc.reset()
+    output = case_mpc.act(_observation(lateral_offset_m=math.nan), DRY)
+    assert output.diagnostics.fallback
+    assert "not finite" in output.diagnostics.reason
+    assert math.isfinite(output.accel_mps2)
+    assert math.isfinite(output.steer_rad)
+
+
+def test_solver_crash_gives_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    controller = make_mpc("case-mpc")
+
+    class Broken:
+        def __call__(self, **_: object) -> object:
+            raise RuntimeError("boom")
+
+        def stats(self) -> dict[str, object]:
+            return {}
+
+    broken = dataclasses.replace(controller._problem, solver=Broken())  # type: ignore[arg-type]
+    monkeypatch.setattr(controller, "_problem", broken)
+    output = controller.act(_observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0), DRY)
+    assert output.diagnostics.fallback
+    assert "solver error: boom" in output.diagnostics.reason
+    assert output.accel_mps2 < 0.0  # the fallback brakes
+
+
+def test_already_inside_the_safe_gap_brakes_and_reports(case_mpc) -> None:  # type: ignore[no-untyped-def]
+    case_mpc.reset()
+    output = case_mpc.act(_observation(lead_valid=True, gap_m=8.0, lead_speed_mps=15.0), SNOW)
+    assert math.isfinite(output.accel_mps2)
+    assert output.accel_mps2 < -1.0
+    assert output.diagnostics.fallback or output.diagnostics.slack_used > 0.0
+
+
+def test_already_outside_the_lane_returns_a_finite_action(case_mpc) -> None:  # type: ignore[no-untyped-def]
+    case_mpc.reset()
+    output = case_mpc.act(_observation(lateral_offset_m=1.2, heading_error_rad=0.05), DRY)
+    assert math.isfinite(output.accel_mps2)
+    assert output.steer_rad < 0.0  # steers back to the right, toward the lane
+    assert output.diagnostics.fallback or output.diagnostics.slack_used > 0.0
+
+
+@pytest.mark.parametrize(
+    ("observation", "theta"),
+    [
+        (_observation(), DRY),
+        (
+            _observation(lead_valid=True, gap_m=45.0, lead_speed_mps=18.0),
+            EnvelopeParameters(0.8, 0.5),
+        ),
+        (_observation(speed_mps=15.0, lateral_offset_m=0.2, heading_error_rad=-0.02), SNOW),
+    ],
+    ids=["free", "following", "snow-offset"],
+)
+def test_solver_modes_agree_on_the_converged_problem(
+    observation: Observation, theta: EnvelopeParameters
+) -> None:
+    actions = []
+    for solver in (SolverKind.FATROP, SolverKind.IPOPT):
+        controller = make_mpc("case-mpc", MpcConfig(solver=solver, max_iterations=300))
+        output = controller.act(observation, theta)
+        assert not output.diagnostics.fallback, output.diagnostics.reason
+        actions.append((output.accel_mps2, output.steer_rad))
+    assert actions[0][0] == pytest.approx(actions[1][0], abs=1e-3)
+    assert actions[0][1] == pytest.approx(actions[1][1], abs=1e-4)
