@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from vlm_case.control.base import Controller
+from vlm_case.control.filtered import SafetyFilteredController
 from vlm_case.control.pure_pursuit import PurePursuitController
 from vlm_case.loop.settings import EpisodeConfig
 from vlm_case.validation import InvalidInputError
@@ -44,8 +45,13 @@ def _pure_pursuit(route: Route, episode: EpisodeConfig, solver: str | None) -> C
     return PurePursuitController(route, period_s=episode.control_period_s)
 
 
+def _filtered_pure_pursuit(route: Route, episode: EpisodeConfig, solver: str | None) -> Controller:
+    return SafetyFilteredController(_pure_pursuit(route, episode, solver))
+
+
 CONTROLLERS: dict[str, ControllerFactory] = {
     "pure-pursuit": _pure_pursuit,
+    "pure-pursuit+filter": _filtered_pure_pursuit,
     **{name: _mpc_factory(name) for name in MPC_VARIANT_NAMES},
 }
 """Known controllers by name."""

@@ -25,6 +25,7 @@ from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.mpc.problem import NU, NX, MpcProblem, build_problem
+from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
@@ -78,10 +79,8 @@ class MpcController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Curvature at each stage, and the largest |curvature| over its stopping distance.
 
-        The braking the RSS distance may assume is what the friction circle leaves after the
-        curve the car would brake through, so the window is the stopping distance at the
-        stage's predicted speed (response distance plus v^2 / (2 f_m mu g)), not the whole
-        preview: a tight curve 150 m ahead does not limit a stop that ends in 80 m.
+        Stages sit at the arc lengths the previous plan predicts (the current speed on the
+        first step); the braking window of each is its stopping distance at its speed.
         """
         n, dt = self.config.horizon_steps, self.config.step_s
         if self._previous is not None:
@@ -91,27 +90,11 @@ class MpcController:
         else:
             speeds = np.full(n, observation.speed_mps)
         speeds = np.maximum(speeds, 0.0)
-        travel = np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt)])
-        stage_s = observation.s_m + travel
+        stage_s = observation.s_m + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt)])
         preview_s, preview_k = observation.preview_s_m, observation.preview_curvature_1pm
         curvature = np.interp(stage_s, preview_s, preview_k)
-        limit = self.envelope.friction_margin * friction * self.envelope.gravity_mps2
-        reach = speeds * self.envelope.response_time_lon_s + speeds**2 / (2.0 * limit) + 5.0
-        magnitude = np.abs(preview_k)
-        curvature_max = np.array(
-            [
-                max(
-                    abs(float(curvature[k])),
-                    float(
-                        magnitude[
-                            (preview_s >= stage_s[k]) & (preview_s <= stage_s[k] + reach[k])
-                        ].max(initial=0.0)
-                    ),
-                )
-                for k in range(n)
-            ]
-        )
-        return curvature, curvature_max
+        window = stopping_window_m(speeds, friction, self.envelope)
+        return curvature, curvature_over_window(preview_s, preview_k, stage_s, window)
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
         problem = self._problem

@@ -1,0 +1,76 @@
+"""Any controller, wrapped by the envelope's safety filter (the paper's controller-agnostic claim).
+
+The wrapped controller decides; the filter replaces its action by the closest action in
+U_safe(x, theta) (see :func:`vlm_case.envelope.safety_filter.filter_action`). Where U_safe is
+empty the filter applies the proper response and the diagnostics say so.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import Controller, ControlOutput, Observation
+from vlm_case.control.preview import curvature_over_window, stopping_window_m
+from vlm_case.envelope.envelope import Action, LaneState
+from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.safety_filter import filter_action
+
+
+class SafetyFilteredController:
+    """``inner``'s actions, projected into U_safe.
+
+    Args:
+        inner: the controller to wrap.
+        envelope: envelope parameters.
+        steer_max_rad: actuator bound applied after the projection.
+    """
+
+    def __init__(
+        self, inner: Controller, envelope: EnvelopeConfig | None = None, steer_max_rad: float = 0.5
+    ) -> None:
+        self.inner = inner
+        self.envelope = envelope if envelope is not None else EnvelopeConfig()
+        self.name = f"{inner.name}+filter"
+        self._steer_max_rad = steer_max_rad
+
+    def reset(self) -> None:
+        """Reset the wrapped controller."""
+        self.inner.reset()
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        """Let the inner controller decide, then filter its action."""
+        start = time.perf_counter()
+        desired = self.inner.act(observation, theta)
+        window = stopping_window_m(observation.speed_mps, theta.friction_coeff, self.envelope)
+        curvature = curvature_over_window(
+            observation.preview_s_m,
+            observation.preview_curvature_1pm,
+            observation.s_m,
+            window,
+        )
+        gap = observation.gap_m if observation.lead_valid else math.inf
+        state = LaneState(
+            lateral_offset_m=observation.lateral_offset_m,
+            heading_error_rad=observation.heading_error_rad,
+            speed_mps=observation.speed_mps,
+            gap_m=gap,
+            lead_speed_mps=observation.lead_speed_mps,
+            lane_width_m=observation.lane_width_m,
+            curvature_ahead_1pm=float(curvature[0]),
+        )
+        result = filter_action(
+            state, Action(desired.accel_mps2, desired.steer_rad), theta, self.envelope
+        )
+        steer = max(-self._steer_max_rad, min(self._steer_max_rad, result.steer_rad))
+        diagnostics = replace(
+            desired.diagnostics,
+            solve_time_s=time.perf_counter() - start,
+            fallback=desired.diagnostics.fallback or not result.feasible,
+            reason="; ".join(r for r in (desired.diagnostics.reason, result.reason) if r),
+            active_constraints=desired.diagnostics.active_constraints
+            + (("safety_filter",) if result.modified else ()),
+        )
+        return ControlOutput(result.accel_mps2, steer, diagnostics)

@@ -1,0 +1,48 @@
+"""The road ahead as controllers read it from the observation's curvature preview."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vlm_case.envelope.friction_circle import friction_limit_mps2
+from vlm_case.envelope.params import EnvelopeConfig
+
+FloatArray = NDArray[np.float64]
+
+STOP_WINDOW_MARGIN_M = 5.0
+"""Extra road, beyond the estimated stopping distance, whose curvature limits the braking."""
+
+
+def stopping_window_m(
+    speed_mps: FloatArray | float, friction: float, envelope: EnvelopeConfig
+) -> FloatArray:
+    """Road a stop from ``speed_mps`` covers: response distance plus v^2 / (2 f_m mu g)."""
+    speed = np.maximum(np.asarray(speed_mps, dtype=np.float64), 0.0)
+    limit = float(friction_limit_mps2(friction, envelope))
+    return np.asarray(
+        speed * envelope.response_time_lon_s + speed**2 / (2.0 * limit) + STOP_WINDOW_MARGIN_M
+    )
+
+
+def curvature_over_window(
+    preview_s_m: FloatArray,
+    preview_curvature_1pm: FloatArray,
+    start_s_m: FloatArray | float,
+    window_m: FloatArray | float,
+) -> FloatArray:
+    """Largest |curvature| between each start and start + window (the current point included).
+
+    This is the curvature a stop beginning there would brake through, which is what the
+    shared-budget braking of SPEC §3 must leave grip for: a tight curve beyond the stopping
+    distance does not limit the stop.
+    """
+    starts = np.atleast_1d(np.asarray(start_s_m, dtype=np.float64))
+    windows = np.broadcast_to(np.asarray(window_m, dtype=np.float64), starts.shape)
+    magnitude = np.abs(preview_curvature_1pm)
+    here = np.abs(np.interp(starts, preview_s_m, preview_curvature_1pm))
+    result = np.empty_like(starts)
+    for i, (start, window) in enumerate(zip(starts, windows, strict=True)):
+        inside = (preview_s_m >= start) & (preview_s_m <= start + window)
+        result[i] = max(float(here[i]), float(magnitude[inside].max(initial=0.0)))
+    return result

@@ -1,0 +1,23 @@
+"""The safety filter wraps any controller through the controller interface."""
+
+from __future__ import annotations
+
+from vlm_case.control.filtered import SafetyFilteredController
+from vlm_case.control.pure_pursuit import PurePursuitController
+from vlm_case.loop.episode import run_episode
+from vlm_case.loop.outcome import Outcome
+from vlm_case.sim.route import load_route
+from vlm_case.sim.scenario import make_scenario
+
+
+def test_filter_turns_a_rear_end_into_a_safe_stop_for_plain_pure_pursuit() -> None:
+    route = load_route("town04")
+    scenario = make_scenario("town04", "C2", 80.0)  # wet, rainy night: the lead brakes hard
+    plain = run_episode(scenario, PurePursuitController(route), route=route)
+    filtered = run_episode(
+        scenario, SafetyFilteredController(PurePursuitController(route)), route=route
+    )
+    assert plain.outcome is Outcome.COLLISION
+    assert filtered.outcome is Outcome.SUCCESS
+    assert filtered.log["gap_m"][-1] >= 3.0
+    assert filtered.controller == "pure-pursuit+filter"
