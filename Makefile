@@ -34,6 +34,7 @@ bench: $(BIN)/python
 	$(BIN)/python benchmarks/bench_envelope.py
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_episode.py
+	$(BIN)/python benchmarks/bench_mpc.py
 
 reproduce:
 	@echo "vlm-case reproduce needs the closed-loop simulator and controllers (later issues)." >&2

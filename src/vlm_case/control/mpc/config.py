@@ -69,6 +69,8 @@ class MpcConfig:
             keeps the envelope's own (0.1 m/s^2); in the solver a higher floor bounds d_lon's
             growth (v^2 / 2b) in predicted states that are already past the friction limit
             of a curve ahead, which otherwise swamps the cost and stalls the solver.
+        jit: compile the NLP's functions with the system C compiler (faster solves, a build
+            of some seconds).
         smoothing: widths of the smooth max/abs inside the envelope rows.
         weights: the cost weights.
     """
@@ -95,6 +97,7 @@ class MpcConfig:
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
     braking_floor_mps2: float = 0.5
+    jit: bool = False
     smoothing: SmoothingWidths = field(
         default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )

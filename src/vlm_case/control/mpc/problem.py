@@ -246,6 +246,13 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     cost += weights.terminal * tracking(xs[n])
 
     nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
+    compiled: dict[str, Any] = {}
+    if config.jit:
+        compiled = {
+            "jit": True,
+            "compiler": "shell",
+            "jit_options": {"flags": ["-O1"], "verbose": False},
+        }
     if config.solver is SolverKind.FATROP:
         options: dict[str, Any] = {
             "expand": True,
@@ -260,7 +267,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 "mu_init": config.mu_init,
             },
         }
-        solver = ca.nlpsol("case_mpc", "fatrop", nlp, options)
+        solver = ca.nlpsol("case_mpc", "fatrop", nlp, {**options, **compiled})
     else:
         options = {
             "expand": True,
@@ -277,7 +284,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 "warm_start_mult_bound_push": 1e-6,
             },
         }
-        solver = ca.nlpsol("case_mpc", "ipopt", nlp, options)
+        solver = ca.nlpsol("case_mpc", "ipopt", nlp, {**options, **compiled})
     return MpcProblem(
         solver=solver,
         lbx=np.asarray(lbx),

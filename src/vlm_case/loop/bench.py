@@ -1,0 +1,136 @@
+"""``vlm-case bench mpc``: one recorded closed-loop episode replayed through every solver mode.
+
+1. Record: VLM-CASE-MPC (fatrop) drives Town04 at 90 km/h on snow behind a lead that brakes
+   to a stop (C3); every observation and theta it received is kept.
+2. Replay: a fresh controller per solver mode acts on the same observations in order (warm
+   starting from its own previous solutions), timed on this one process.
+3. Report per mode: solve time median / p95 / p99 / max, iterations, fallbacks, and the
+   largest difference of its actions from the IPOPT reference's.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import ControlOutput, Observation
+from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.control.mpc.controller import MpcController
+from vlm_case.control.mpc.variants import make_mpc
+from vlm_case.loop.episode import run_episode
+from vlm_case.sim.route import load_route
+from vlm_case.sim.scenario import make_scenario
+
+
+class _Recorder:
+    """Passes a controller through, keeping what it was asked."""
+
+    def __init__(self, inner: MpcController) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.steps: list[tuple[Observation, EnvelopeParameters]] = []
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.steps.clear()
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        self.steps.append((observation, theta))
+        return self.inner.act(observation, theta)
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """Timing and agreement of one solver mode over the replay."""
+
+    solver: str
+    steps: int
+    median_ms: float
+    p95_ms: float
+    p99_ms: float
+    max_ms: float
+    median_iterations: float
+    max_iterations: int
+    fallbacks: int
+    max_accel_diff_mps2: float
+    max_steer_diff_rad: float
+    max_accel_diff_both_solved_mps2: float
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain values for ``--json``."""
+        return dict(self.__dict__)
+
+
+def record_episode(
+    town: str = "town04", condition: str = "C3", speed_kph: float = 90.0
+) -> list[tuple[Observation, EnvelopeParameters]]:
+    """The observations of one closed-loop CASE-MPC (fatrop) run."""
+    route = load_route(town)
+    recorder = _Recorder(make_mpc("case-mpc"))
+    run_episode(make_scenario(town, condition, speed_kph), recorder, route=route)
+    return list(recorder.steps)
+
+
+def replay(
+    steps: list[tuple[Observation, EnvelopeParameters]], solver: SolverKind
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Solve times (s), iterations, fallback flags and actions of one mode over the steps."""
+    controller = make_mpc("case-mpc", MpcConfig(solver=solver))
+    times, iterations, fallbacks, actions = [], [], [], []
+    for observation, theta in steps:
+        start = time.perf_counter()
+        output = controller.act(observation, theta)
+        times.append(time.perf_counter() - start)
+        iterations.append(output.diagnostics.iterations)
+        fallbacks.append(output.diagnostics.fallback)
+        actions.append((output.accel_mps2, output.steer_rad))
+    return np.array(times), np.array(iterations), np.array(fallbacks), np.array(actions)
+
+
+def benchmark_solvers(
+    steps: list[tuple[Observation, EnvelopeParameters]] | None = None,
+) -> dict[str, Any]:
+    """Replay the recorded episode through every solver mode (see module docstring)."""
+    recorded = steps if steps is not None else record_episode()
+    results = {kind: replay(recorded, kind) for kind in (SolverKind.IPOPT, SolverKind.FATROP)}
+    reference = results[SolverKind.IPOPT][3]
+    reference_ok = ~results[SolverKind.IPOPT][2]
+    reports = []
+    for kind, (times, iterations, fallbacks, actions) in results.items():
+        ms = 1e3 * times
+        difference = np.abs(actions - reference)
+        both = reference_ok & ~fallbacks
+        reports.append(
+            SolverReport(
+                solver=str(kind),
+                steps=len(times),
+                median_ms=float(np.median(ms)),
+                p95_ms=float(np.percentile(ms, 95)),
+                p99_ms=float(np.percentile(ms, 99)),
+                max_ms=float(ms.max()),
+                median_iterations=float(np.median(iterations)),
+                max_iterations=int(iterations.max()),
+                fallbacks=int(fallbacks.sum()),
+                max_accel_diff_mps2=float(difference[:, 0].max()),
+                max_steer_diff_rad=float(difference[:, 1].max()),
+                max_accel_diff_both_solved_mps2=float(difference[both, 0].max(initial=0.0)),
+            )
+        )
+    ipopt = reports[0]
+    return {
+        "episode": "town04-C3-90, case-mpc",
+        "machine": f"{platform.machine()} {platform.processor()}".strip(),
+        "solvers": [report.to_json() for report in reports],
+        "ratios_to_ipopt": {
+            report.solver: {
+                "median": report.median_ms / ipopt.median_ms,
+                "p99": report.p99_ms / ipopt.p99_ms,
+            }
+            for report in reports
+        },
+    }
