@@ -157,3 +157,21 @@ def test_solver_modes_agree_on_the_converged_problem(
         actions.append((output.accel_mps2, output.steer_rad))
     assert actions[0][0] == pytest.approx(actions[1][0], abs=1e-3)
     assert actions[0][1] == pytest.approx(actions[1][1], abs=1e-4)
+
+
+def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:
+    from vlm_case.context.conditions import get_condition
+    from vlm_case.control.base import ContextAware
+    from vlm_case.control.vlm_mpc import VlmMpcController
+    from vlm_case.sim.route import load_route
+
+    controller = VlmMpcController(load_route("town04"))
+    assert isinstance(controller, ContextAware)
+    controller.set_context(get_condition("L2").context)  # fog: a longer headway
+    observation = _observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0)
+    output = controller.act(observation, DRY)
+    assert output.accel_mps2 < 0.0  # 40 m at 20 m/s is well inside its 2.8 s headway
+    assert output.accel_mps2 >= controller.config.accel_min_mps2
+    assert not output.diagnostics.fallback
+    free = controller.act(_observation(speed_mps=10.0), DRY)
+    assert free.accel_mps2 > 0.0

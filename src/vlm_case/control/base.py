@@ -4,11 +4,12 @@ out."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.context.labels import SceneContext
 from vlm_case.context.mapping import EnvelopeParameters
 
 FloatArray = NDArray[np.float64]
@@ -97,3 +98,11 @@ class Controller(Protocol):
 
     def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
         """Decide the action for one control period."""
+
+
+@runtime_checkable
+class ContextAware(Protocol):
+    """A controller that reads the scene context itself (VLM-MPC does), not only theta."""
+
+    def set_context(self, context: SceneContext) -> None:
+        """Take the context now in force."""

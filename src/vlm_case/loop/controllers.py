@@ -49,8 +49,18 @@ def _filtered_pure_pursuit(route: Route, episode: EpisodeConfig, solver: str | N
     return SafetyFilteredController(_pure_pursuit(route, episode, solver))
 
 
+def _vlm_mpc(route: Route, episode: EpisodeConfig, solver: str | None) -> Controller:
+    del episode
+    if solver is not None:
+        raise InvalidInputError("vlm-mpc solves its QP with OSQP; it has no solver to choose")
+    from vlm_case.control.vlm_mpc import VlmMpcController  # loads CasADi
+
+    return VlmMpcController(route)
+
+
 CONTROLLERS: dict[str, ControllerFactory] = {
     "pure-pursuit": _pure_pursuit,
+    "vlm-mpc": _vlm_mpc,
     "pure-pursuit+filter": _filtered_pure_pursuit,
     **{name: _mpc_factory(name) for name in MPC_VARIANT_NAMES},
 }

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.context.labels import SceneContext
 from vlm_case.context.mapping import (
     EnvelopeParameters,
     MappingConfig,
@@ -26,7 +27,7 @@ from vlm_case.context.mapping import (
     to_parameters,
 )
 from vlm_case.context.sources import ContextSource, OracleContextSource
-from vlm_case.control.base import Controller, ControlOutput, Observation
+from vlm_case.control.base import ContextAware, Controller, ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
 from vlm_case.envelope.params import EnvelopeConfig
@@ -222,6 +223,7 @@ class ClosedLoop:
         self.max_time_s = settings.timeout_factor * nominal_time + 30.0
         self._preview = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
         self.theta = most_conservative_parameters(self.setup.mapping)
+        self.context: SceneContext | None = None
         self._next_context_s = 0.0
         self._recorder = _Recorder()
         self.time_s = 0.0
@@ -245,6 +247,7 @@ class ClosedLoop:
             context = self.source.context_at(self.time_s)
             if context is not None:
                 self.theta = to_parameters(context, self.setup.mapping)
+                self.context = context
             self._next_context_s += settings.context_period_s
         # 3. Lane-frame pose, lead, preview.
         state = self.plant.state
@@ -402,7 +405,12 @@ def run_episode(
     """
     loop = ClosedLoop(scenario, seed=seed, setup=setup, context_source=context_source, route=route)
     controller.reset()
+    reader = controller if isinstance(controller, ContextAware) else None
+    told: SceneContext | None = None
     while True:
         observation, theta = loop.observe()
+        if reader is not None and loop.context is not None and loop.context != told:
+            told = loop.context
+            reader.set_context(told)
         if loop.apply(controller.act(observation, theta)) is not None:
             return loop.result(controller.name)

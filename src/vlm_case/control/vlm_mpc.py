@@ -1,0 +1,216 @@
+"""VLM-MPC (Long et al. 2026) as the paper reproduces it: longitudinal MPC plus pure pursuit.
+
+The context chooses the longitudinal MPC's desired speed, desired time headway and weights
+(in the original, a VLM answers ``[N, Q, R, Q_h, desired_speed, desired_headway]`` after a
+two-turn prompt; here a configurable table maps the context to the same numbers). The MPC
+has no friction model and no lateral control: a pure-pursuit tracker steers. Its published
+choices are the defaults: headway around 2.6 s, a hard 1 s minimum headway, 4.2 m standstill
+distance, acceleration within [-3, 2.5] m/s^2.
+
+The longitudinal problem is a QP over the horizon (OSQP): states [v, gap, a_act] with the
+lead at constant speed, decisions a_k,
+
+    min  sum Q (v_k - v_des)^2 + follow Q_h (gap_k - d_0 - h v_k)^2 + R a_k^2 + R_d (a_k - a_k-1)^2
+                + w_slack sigma_k
+    s.t. gap_k + sigma_k >= d_0 + h_min v_k    (softened only to stay feasible)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vlm_case.context.labels import SceneContext, TimeOfDay, Weather
+from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
+from vlm_case.control.pure_pursuit import (
+    PositionSource,
+    PurePursuitParameters,
+    lookahead_m,
+    pure_pursuit_steer_rad,
+)
+from vlm_case.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcChoice:
+    """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
+
+    speed_weight: float = 1.0
+    accel_weight: float = 1.0
+    headway_weight: float = 0.5
+    speed_factor: float = 1.0
+    headway_s: float = 2.6
+
+    def __post_init__(self) -> None:
+        for name in ("speed_weight", "accel_weight", "headway_weight"):
+            require_non_negative(name, getattr(self, name))
+        require_positive("speed_factor", self.speed_factor)
+        require_positive("headway_s", self.headway_s)
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcTable:
+    """Context -> choice: clear days keep the defaults; rain, fog and night lengthen the
+    headway a little. No entry looks at the road surface: VLM-MPC has no friction model."""
+
+    clear_day: VlmMpcChoice = field(default_factory=VlmMpcChoice)
+    adverse_weather: VlmMpcChoice = field(
+        default_factory=lambda: VlmMpcChoice(headway_s=2.8, speed_factor=0.95)
+    )
+    night: VlmMpcChoice = field(default_factory=lambda: VlmMpcChoice(headway_s=2.7))
+
+    def choose(self, weather: Weather, time_of_day: TimeOfDay) -> VlmMpcChoice:
+        """The choice for a weather and time of day."""
+        if weather is not Weather.CLEAR:
+            return self.adverse_weather
+        if time_of_day is TimeOfDay.NIGHT:
+            return self.night
+        return self.clear_day
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcConfig:
+    """VLM-MPC's fixed settings (the published ones as defaults)."""
+
+    horizon_steps: int = 20
+    step_s: float = 0.2
+    standstill_m: float = 4.2
+    min_headway_s: float = 1.0
+    accel_min_mps2: float = -3.0
+    accel_max_mps2: float = 2.5
+    accel_rate_weight: float = 1.0
+    accel_lag_s: float = 0.2
+    slack_weight: float = 1e4
+    follow_range_m: float = 120.0
+    table: VlmMpcTable = field(default_factory=VlmMpcTable)
+
+    def __post_init__(self) -> None:
+        for name in ("step_s", "min_headway_s", "accel_max_mps2", "accel_lag_s", "follow_range_m"):
+            require_positive(name, getattr(self, name))
+        require_positive("-accel_min_mps2", -self.accel_min_mps2)
+        require_non_negative("standstill_m", self.standstill_m)
+
+
+class VlmMpcController:
+    """The VLM-MPC baseline (see module docstring).
+
+    VLM-MPC reads the scene context itself (its parameters come from labels, not from
+    theta), so it implements :class:`~vlm_case.control.base.ContextAware`: the loop hands it
+    each new context.
+
+    Args:
+        route: lane-centre positions for the pure-pursuit tracker.
+        config: the longitudinal MPC's settings and the context table.
+    """
+
+    name = "vlm-mpc"
+
+    def __init__(self, route: PositionSource, config: VlmMpcConfig | None = None) -> None:
+        self._route = route
+        self.config = config if config is not None else VlmMpcConfig()
+        self._steering = PurePursuitParameters()
+        self._weather = Weather.CLEAR
+        self._time = TimeOfDay.DAY
+        self._solver = self._build()
+        self._last_accel = 0.0
+
+    def set_context(self, context: SceneContext) -> None:
+        """What the model read from the scene (the surface is ignored: no friction model)."""
+        self._weather, self._time = context.weather, context.time_of_day
+
+    def reset(self) -> None:
+        """Forget the last command."""
+        self._last_accel = 0.0
+
+    def _build(self) -> ca.Function:
+        c = self.config
+        n, dt = c.horizon_steps, c.step_s
+        accel = ca.MX.sym("a", n)
+        slack = ca.MX.sym("sigma", n)
+        # v0, gap0, v_lead, a_act0, a_prev, v_des, headway, follow flag, headway weight
+        p = ca.MX.sym("p", 9)
+        v, gap, a_act = p[0], p[1], p[3]
+        v_lead, a_prev, v_des, headway, follow = p[2], p[4], p[5], p[6], p[7]
+        speed_w, accel_w, headway_w = 1.0, 1.0, p[8]
+        cost = ca.MX(0.0)
+        rows = []
+        for k in range(n):
+            v_next = v + dt * a_act
+            gap = gap + dt * (v_lead - v)
+            a_act = a_act + dt * (accel[k] - a_act) / c.accel_lag_s
+            v = v_next
+            cost += (
+                speed_w * (v - v_des) ** 2
+                + follow * headway_w * (gap - c.standstill_m - headway * v) ** 2
+            )
+            cost += accel_w * accel[k] ** 2 + c.accel_rate_weight * (accel[k] - a_prev) ** 2
+            cost += c.slack_weight * slack[k]
+            rows.append(follow * (c.standstill_m + c.min_headway_s * v - gap) - slack[k])
+            a_prev = accel[k]
+        qp = {"x": ca.vertcat(accel, slack), "p": p, "f": cost, "g": ca.vertcat(*rows)}
+        options: dict[str, Any] = {"print_time": False, "osqp": {"verbose": False}}
+        return ca.qpsol("vlm_mpc", "osqp", qp, options)
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        """Longitudinal QP for the acceleration, pure pursuit for the steering."""
+        del theta  # VLM-MPC has no envelope
+        start = time.perf_counter()
+        c = self.config
+        choice = c.table.choose(self._weather, self._time)
+        follow = observation.lead_valid and observation.gap_m < c.follow_range_m
+        v_des = choice.speed_factor * observation.target_speed_mps
+        if follow:
+            v_des = min(v_des, observation.lead_speed_mps)
+        gap = observation.gap_m if follow else 1e3
+        lead_speed = observation.lead_speed_mps if follow else observation.speed_mps
+        parameters = [
+            observation.speed_mps,
+            gap,
+            lead_speed,
+            observation.accel_mps2,
+            self._last_accel,
+            v_des,
+            choice.headway_s,
+            float(follow),
+            choice.headway_weight,
+        ]
+        n = c.horizon_steps
+        lower = np.concatenate([np.full(n, c.accel_min_mps2), np.zeros(n)])
+        upper = np.concatenate([np.full(n, c.accel_max_mps2), np.full(n, np.inf)])
+        status, fallback, reason = "ok", False, ""
+        try:
+            result = self._solver(p=parameters, lbx=lower, ubx=upper, lbg=-np.inf, ubg=0.0)
+            accel = float(np.asarray(result["x"]).ravel()[0])
+            status = str(self._solver.stats().get("return_status", "ok"))
+        except RuntimeError as error:
+            accel, fallback, reason, status = c.accel_min_mps2, True, f"QP failed: {error}", "error"
+        if not np.isfinite(accel):
+            accel, fallback, reason = c.accel_min_mps2, True, "QP returned a non-finite action"
+        accel = min(max(accel, c.accel_min_mps2), c.accel_max_mps2)
+        self._last_accel = accel
+        target_x, target_y = self._route.position_at(
+            observation.s_m + lookahead_m(observation.speed_mps, self._steering)
+        )
+        steer = pure_pursuit_steer_rad(
+            observation.x_m,
+            observation.y_m,
+            observation.yaw_rad,
+            float(target_x),
+            float(target_y),
+            self._steering,
+        )
+        return ControlOutput(
+            accel_mps2=accel,
+            steer_rad=steer,
+            diagnostics=ControlDiagnostics(
+                solve_time_s=time.perf_counter() - start,
+                status=status,
+                fallback=fallback,
+                reason=reason,
+            ),
+        )
