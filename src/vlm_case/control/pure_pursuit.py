@@ -72,6 +72,16 @@ def pure_pursuit_steer_rad(
     return max(-p.steer_max_rad, min(p.steer_max_rad, steer))
 
 
+def follow_lane_steer_rad(
+    route: PositionSource, observation: Observation, p: PurePursuitParameters
+) -> float:
+    """Pure pursuit of the lane centre one look-ahead distance ahead of the ego."""
+    target_x, target_y = route.position_at(observation.s_m + lookahead_m(observation.speed_mps, p))
+    return pure_pursuit_steer_rad(
+        observation.x_m, observation.y_m, observation.yaw_rad, float(target_x), float(target_y), p
+    )
+
+
 class SpeedPI:
     """PI speed loop with anti-windup (the integral freezes while the output saturates)."""
 
@@ -128,16 +138,7 @@ class PurePursuitController:
         """Steer at the look-ahead point; track the (gap-limited) speed target."""
         del theta
         start = time.perf_counter()
-        ahead = observation.s_m + lookahead_m(observation.speed_mps, self._p)
-        target_x, target_y = self._route.position_at(ahead)
-        steer = pure_pursuit_steer_rad(
-            observation.x_m,
-            observation.y_m,
-            observation.yaw_rad,
-            float(target_x),
-            float(target_y),
-            self._p,
-        )
+        steer = follow_lane_steer_rad(self._route, observation, self._p)
         speed_ref = observation.target_speed_mps
         if observation.lead_valid:
             desired = self._standstill_gap_m + self._time_gap_s * observation.speed_mps

@@ -30,8 +30,7 @@ from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
 from vlm_case.control.pure_pursuit import (
     PositionSource,
     PurePursuitParameters,
-    lookahead_m,
-    pure_pursuit_steer_rad,
+    follow_lane_steer_rad,
 )
 from vlm_case.validation import require_non_negative, require_positive
 
@@ -193,17 +192,7 @@ class VlmMpcController:
             accel, fallback, reason = c.accel_min_mps2, True, "QP returned a non-finite action"
         accel = min(max(accel, c.accel_min_mps2), c.accel_max_mps2)
         self._last_accel = accel
-        target_x, target_y = self._route.position_at(
-            observation.s_m + lookahead_m(observation.speed_mps, self._steering)
-        )
-        steer = pure_pursuit_steer_rad(
-            observation.x_m,
-            observation.y_m,
-            observation.yaw_rad,
-            float(target_x),
-            float(target_y),
-            self._steering,
-        )
+        steer = follow_lane_steer_rad(self._route, observation, self._steering)
         return ControlOutput(
             accel_mps2=accel,
             steer_rad=steer,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from vlm_case.envelope.params import EnvelopeConfig, SmoothingWidths
 from vlm_case.validation import (
@@ -131,8 +131,6 @@ class MpcConfig:
 
     def envelope_for_mpc(self, envelope: EnvelopeConfig) -> EnvelopeConfig:
         """The envelope as the solver's rows use it: smoothed, with the solver's braking floor."""
-        from dataclasses import replace
-
         return replace(
             envelope,
             smoothing=self.smoothing,
