@@ -69,7 +69,7 @@ class MpcController:
     def theta_in_use(self, theta: EnvelopeParameters) -> EnvelopeParameters:
         """The parameters this variant plans with."""
         friction = (
-            theta.friction_coeff if self.config.adapt_friction else (self.config.nominal_friction)
+            theta.friction_coeff if self.config.adapt_friction else self.config.nominal_friction
         )
         observability = theta.observability if self.config.adapt_visibility else 1.0
         return EnvelopeParameters(friction, observability)
