@@ -18,6 +18,7 @@ import subprocess
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -134,6 +135,18 @@ class Plant:
                 )
         self._stepper = stepper
         self._state = np.zeros(len(STATE_NAMES))
+        # Evaluate through fixed buffers: no argument conversion on every call.
+        self._command = np.zeros(2)
+        self._friction = np.zeros(1)
+        self._next = np.zeros(len(STATE_NAMES))
+        buffer, self._evaluate = stepper.buffer()
+        bind_argument: Any = buffer.set_arg  # CasADi reads each size from the memoryview
+        bind_result: Any = buffer.set_res
+        bind_argument(0, self._state.data)
+        bind_argument(1, self._command.data)
+        bind_argument(2, self._friction.data)
+        bind_result(0, self._next.data)
+        self._buffer = buffer  # keeps the bound buffers alive
 
     @property
     def state(self) -> PlantState:
@@ -150,7 +163,7 @@ class Plant:
         vector = state.to_vector() if isinstance(state, PlantState) else np.asarray(state, float)
         if vector.shape != (len(STATE_NAMES),) or not np.isfinite(vector).all():
             raise InvalidInputError(f"plant state must be {len(STATE_NAMES)} finite numbers")
-        self._state = vector.astype(np.float64)
+        self._state[:] = vector
 
     def advance(self, steer_cmd_rad: float, accel_cmd_mps2: float, friction: float) -> PlantState:
         """Integrate one control period with the command and road friction held.
@@ -161,6 +174,8 @@ class Plant:
         if not (np.isfinite(steer_cmd_rad) and np.isfinite(accel_cmd_mps2)):
             raise InvalidInputError("plant command must be finite")
         require_in_range("friction", friction, 0.0, 1.5, low_inclusive=False)
-        result = self._stepper(self._state, [steer_cmd_rad, accel_cmd_mps2], friction)
-        self._state = np.asarray(result, dtype=np.float64).ravel()
+        self._command[0], self._command[1] = steer_cmd_rad, accel_cmd_mps2
+        self._friction[0] = friction
+        self._evaluate()
+        self._state[:] = self._next
         return self.state
