@@ -97,7 +97,8 @@ def benchmark_solvers(
 ) -> dict[str, Any]:
     """Replay the recorded episode through every solver mode (see module docstring)."""
     recorded = steps if steps is not None else record_episode()
-    results = {kind: replay(recorded, kind) for kind in (SolverKind.IPOPT, SolverKind.FATROP)}
+    modes = (SolverKind.IPOPT, SolverKind.FATROP, SolverKind.RTI)
+    results = {kind: replay(recorded, kind) for kind in modes}
     reference = results[SolverKind.IPOPT][3]
     reference_ok = ~results[SolverKind.IPOPT][2]
     reports = []

@@ -67,8 +67,8 @@ CONTROLLERS: dict[str, ControllerFactory] = {
 """Known controllers by name."""
 
 
-SOLVERS = ("fatrop", "ipopt")
-"""Solver modes of the MPC controllers (RTI-SQP with HPIPM is still to come)."""
+SOLVERS = ("fatrop", "rti", "ipopt")
+"""Solver modes of the MPC controllers."""
 
 
 def build_controller(

@@ -18,6 +18,7 @@ class SolverKind(enum.StrEnum):
     """How the nonlinear program is solved."""
 
     FATROP = "fatrop"
+    RTI = "rti"
     IPOPT = "ipopt"
 
 
@@ -62,7 +63,8 @@ class MpcConfig:
         accel_lag_s: first-order actuator lag modelled in the prediction (the plant's).
         standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
         follow_range_m: spacing is tracked only while the gap is below this.
-        solver: fatrop (default) or ipopt (the reference).
+        solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM, the
+            fast mode) or ipopt (the reference).
         max_iterations, tolerance, mu_init: solver settings.
         time_budget_s: a solve slower than this is reported (the action is still applied).
         braking_floor_mps2: the braking floor of the envelope rows in the solver. The monitor

@@ -23,7 +23,7 @@ import numpy as np
 
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
-from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.problem import NU, NX, MpcProblem, build_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
@@ -168,13 +168,26 @@ class MpcController:
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
         excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
-        violation = float(np.max(excess[problem.hard_rows], initial=0.0))
+        # A converging solver must deliver a consistent plan; a real-time iteration is
+        # inexact by design, so only the rows that bind the first action must hold.
+        checked = (
+            problem.first_stage_hard_rows if config.solver is SolverKind.RTI else problem.hard_rows
+        )
+        violation = float(np.max(excess[checked], initial=0.0))
         iterations = int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
         usable = bool(stats.get("success", False)) or violation < FEASIBILITY_TOL
-        if not usable or not np.isfinite(solution).all():
-            self._previous = None
-            self._multipliers = None
+        finite = bool(np.isfinite(solution).all())
+        if not usable or not finite:
+            # A real-time iteration keeps improving its iterate from step to step, so RTI
+            # keeps it as the next warm start; a converging solver starts afresh.
+            keep = finite and config.solver is SolverKind.RTI
+            self._previous = solution if keep else None
+            self._multipliers = (
+                (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
+                if keep
+                else None
+            )
             reason = f"solver status {status}, violation {violation:.2e}"
             return self._fallback(observation, used, start, reason, iterations, status)
         self._previous = solution

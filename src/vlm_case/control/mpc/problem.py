@@ -12,7 +12,8 @@ lag of SPEC §4a as a state, discretised by forward Euler at ``step_s``:
 Decision variables, stage by stage: ``x_k = [e_y, e_psi, v, s, dv, a_act, a_prev, delta_prev]``
 and ``u_k = [a, delta, slack_lon, slack_left, slack_right, corner_excess, path_excess]``; the
 last five are slacks that turn max(0, .) penalties into smooth constraints. Constraints per
-stage, in order: the dynamics ``x_{k+1} - F(x_k, u_k) = 0`` (the initial state at k = 0), the
+stage, in order: the dynamics ``x_{k+1} - F(x_k, u_k) = 0`` (sign flipped for HPIPM; the
+initial state at k = 0), the
 rate limits, the cornering and path-demand slacks, and, with the envelope on, the hard friction
 circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as the monitor).
 """
@@ -84,6 +85,19 @@ class MpcProblem:
     constraint_names: tuple[str, ...]
 
     @property
+    def first_stage_hard_rows(self) -> np.ndarray:
+        """Hard rows that bind the first action: initial state, stage-0 dynamics and limits."""
+        return np.array(
+            [
+                i
+                for i in self.hard_rows
+                if self.constraint_names[i].startswith(("init", "dyn0_"))
+                or self.constraint_names[i] in ("fric0", "steer_rate0")
+            ],
+            dtype=np.intp,
+        )
+
+    @property
     def hard_rows(self) -> np.ndarray:
         """Indices of the constraints that must hold (not the slackened envelope rows)."""
         soft = ("rss", "latL", "latR", "corner", "path")
@@ -151,6 +165,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     ubg: list[float] = []
     equality: list[bool] = []
     names: list[str] = []
+    stage_rows = [0] * (n + 1)  # non-dynamics rows per stage (HPIPM's ng)
+    current_stage = 0
 
     def add(expr: Any, low: float, high: float, name: str) -> None:
         constraints.append(expr)
@@ -158,6 +174,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         ubg.append(high)
         equality.append(low == high)
         names.append(name)
+        if not name.startswith("dyn"):
+            stage_rows[current_stage] += 1
 
     def spacing_target(v: Any) -> Any:
         margin = observability_margin_m(v, observability, rows, CASADI)
@@ -174,13 +192,17 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
 
     cost = 0
     for k in range(n):
+        current_stage = k
         x, u = xs[k], us[k]
         e_y, e_psi, v, s, dv, a_act, a_prev, d_prev = (x[i] for i in range(NX))
         accel, steer, slack_lon, slack_left, slack_right, corner, path = (u[i] for i in range(NU))
         # 1. Dynamics (and the initial state), as fatrop expects them.
         next_state = _dynamics(x, u, curvature[k], config, rows.wheelbase_m)
         for i in range(NX):
-            add(xs[k + 1][i] - next_state[i], 0.0, 0.0, f"dyn{k}_{STATE[i]}")
+            gap = next_state[i] - xs[k + 1][i]  # HPIPM's [A B -I] layout ...
+            if config.solver is not SolverKind.RTI:
+                gap = -gap  # ... fatrop's structure detection wants +I on x_{k+1}
+            add(gap, 0.0, 0.0, f"dyn{k}_{STATE[i]}")
         if k == 0:
             for i in range(NX):
                 add(x[i] - x0[i], 0.0, 0.0, f"init_{STATE[i]}")
@@ -268,6 +290,32 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
             },
         }
         solver = ca.nlpsol("case_mpc", "fatrop", nlp, {**options, **compiled})
+    elif config.solver is SolverKind.RTI:
+        # Real-time iteration: one SQP step per control step from the shifted previous
+        # solution; the QP (exact Hessian, regularised to be convex) is solved by HPIPM's
+        # Riccati-based interior point, which needs the stage structure spelled out.
+        options = {
+            "expand": True,
+            "qpsol": "hpipm",
+            "max_iter": 1,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "calc_lam_p": False,
+            "error_on_fail": False,
+            "convexify_strategy": "regularize",
+            "convexify_margin": 1e-6,
+            "qpsol_options": {
+                "N": n,
+                "nx": [NX] * (n + 1),
+                "nu": [NU] * n + [0],
+                "ng": stage_rows,
+                "error_on_fail": False,
+                "hpipm": {"iter_max": 50, "warm_start": 1},
+            },
+        }
+        solver = ca.nlpsol("case_mpc", "sqpmethod", nlp, {**options, **compiled})
     else:
         options = {
             "expand": True,
