@@ -20,6 +20,7 @@ circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -181,16 +182,21 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         margin = observability_margin_m(v, observability, rows, CASADI)
         return config.standstill_spacing_m + config.time_headway_s * v + margin
 
-    def tracking(x: Any) -> Any:
-        e_y, e_psi, v, s = x[0], x[1], x[2], x[3]
-        return (
-            weights.lateral_offset * e_y**2
-            + weights.heading_error * e_psi**2
-            + weights.speed * (v - speed_ref) ** 2
-            + follow_flag * weights.spacing * (s - spacing_target(v)) ** 2
-        )
+    # The cost is sum(r_i^2) + linear slack terms; the residuals r_i = sqrt(w_i) e_i are
+    # kept so that the RTI mode can use the Gauss-Newton Hessian 2 J_r^T J_r.
+    residuals: list[Any] = []
+    linear_cost: list[Any] = []
 
-    cost = 0
+    def square(weight: float, error: Any, flag: Any = 1.0) -> None:
+        residuals.append(flag * math.sqrt(weight) * error)
+
+    def tracking(x: Any, scale: float = 1.0) -> None:
+        e_y, e_psi, v, s = x[0], x[1], x[2], x[3]
+        square(scale * weights.lateral_offset, e_y)
+        square(scale * weights.heading_error, e_psi)
+        square(scale * weights.speed, v - speed_ref)
+        square(scale * weights.spacing, s - spacing_target(v), follow_flag)
+
     for k in range(n):
         current_stage = k
         x, u = xs[k], us[k]
@@ -251,21 +257,23 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
             add(lead_flag * (terms.d_lon_m - s) - slack_lon, -inf, 0.0, f"rss{k}")
             add(terms.drift_left_m - terms.clearance_left_m - slack_left, -inf, 0.0, f"latL{k}")
             add(terms.drift_right_m - terms.clearance_right_m - slack_right, -inf, 0.0, f"latR{k}")
-        # 5. Stage cost.
-        slacks = slack_lon + slack_left + slack_right
-        cost += (
-            tracking(x)
-            + weights.accel * accel**2
-            + weights.steer * steer**2
-            + weights.accel_rate * (accel - a_prev) ** 2
-            + weights.steer_rate * (steer - d_prev) ** 2
-            + weights.corner_quadratic * corner**2
-            + weights.corner_linear * corner
+        # 5. Stage cost: squared residuals plus the exact (L1) penalties.
+        tracking(x)
+        square(weights.accel, accel)
+        square(weights.steer, steer)
+        square(weights.accel_rate, accel - a_prev)
+        square(weights.steer_rate, steer - d_prev)
+        square(weights.corner_quadratic, corner)
+        for slack in (slack_lon, slack_left, slack_right):
+            square(weights.slack_quadratic, slack)
+        linear_cost.append(
+            weights.corner_linear * corner
             + weights.path_demand * path
-            + weights.slack_linear * slacks
-            + weights.slack_quadratic * (slack_lon**2 + slack_left**2 + slack_right**2)
+            + weights.slack_linear * (slack_lon + slack_left + slack_right)
         )
-    cost += weights.terminal * tracking(xs[n])
+    tracking(xs[n], weights.terminal)
+    residual = ca.vertcat(*residuals)
+    cost = ca.sumsqr(residual) + ca.sum1(ca.vertcat(*linear_cost))
 
     nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
     compiled: dict[str, Any] = {}
@@ -292,9 +300,22 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         solver = ca.nlpsol("case_mpc", "fatrop", nlp, {**options, **compiled})
     elif config.solver is SolverKind.RTI:
         # Real-time iteration: one SQP step per control step from the shifted previous
-        # solution; the QP (exact Hessian, regularised to be convex) is solved by HPIPM's
-        # Riccati-based interior point, which needs the stage structure spelled out.
+        # solution. The QP uses the Gauss-Newton Hessian 2 J_r^T J_r of the residuals (positive
+        # semi-definite, no constraint curvature) and is solved by HPIPM's Riccati-based
+        # interior point, which needs the stage structure spelled out.
+        decision = nlp["x"]
+        jacobian = ca.jacobian(residual, decision)
+        objective_weight = ca.SX.sym("lam_f")
+        multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
+        gauss_newton = ca.Function(
+            "gauss_newton",
+            [decision, p, objective_weight, multipliers],
+            [2.0 * objective_weight * (jacobian.T @ jacobian)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["hess_gamma_x_x"],
+        )
         options = {
+            "hess_lag": gauss_newton,
             "expand": True,
             "qpsol": "hpipm",
             "max_iter": 1,
@@ -305,7 +326,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
             "calc_lam_p": False,
             "error_on_fail": False,
             "convexify_strategy": "regularize",
-            "convexify_margin": 1e-6,
+            "convexify_margin": 1e-6,  # only lifts the singular directions of J^T J
             "qpsol_options": {
                 "N": n,
                 "nx": [NX] * (n + 1),
