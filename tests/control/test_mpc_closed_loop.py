@@ -126,3 +126,14 @@ def test_commands_stay_inside_the_envelope_unless_slack_was_reported(
     lateral_margin = np.minimum(lateral.lat_margin_left_m, lateral.lat_margin_right_m)
     assert np.all(lateral_margin[slack_free] > -1e-3)
     assert np.all(lateral.lon_margin_m[slack_free] > -1e-2)
+
+
+def test_rti_mode_drives_the_snowy_town03_route_in_lane() -> None:
+    from vlm_case.control.mpc.config import MpcConfig, SolverKind
+
+    route = load_route("town03")
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    result = run_episode(make_scenario("town03", "N3", 60.0), controller, route=route)
+    assert result.outcome is Outcome.SUCCESS
+    assert result.metrics.min_footprint_clearance_m > 0.0
+    assert np.all(result.log["iterations"][result.log["fallback"] == 0] == 1)  # one SQP step

@@ -66,6 +66,8 @@ class MpcConfig:
         solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM, the
             fast mode) or ipopt (the reference).
         max_iterations, tolerance, mu_init: solver settings.
+        qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
+            balance, robust) for the RTI mode's QP.
         time_budget_s: a solve slower than this is reported (the action is still applied).
         braking_floor_mps2: the braking floor of the envelope rows in the solver. The monitor
             keeps the envelope's own (0.1 m/s^2); in the solver a higher floor bounds d_lon's
@@ -95,6 +97,8 @@ class MpcConfig:
     follow_range_m: float = 80.0
     solver: SolverKind = SolverKind.FATROP
     max_iterations: int = 100
+    qp_max_iterations: int = 15
+    qp_mode: str = "speed"
     tolerance: float = 1e-6
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
@@ -128,6 +132,10 @@ class MpcConfig:
         require_non_negative("time_headway_s", self.time_headway_s)
         if self.max_iterations < 1:
             raise ConfigError("max_iterations: must be >= 1")
+        if self.qp_max_iterations < 1:
+            raise ConfigError("qp_max_iterations: must be >= 1")
+        if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
+            raise ConfigError(f"qp_mode: {self.qp_mode!r} is not speed_abs, speed, balance, robust")
         if not isinstance(self.solver, SolverKind):
             raise ConfigError(f"solver: expected one of {', '.join(SolverKind)}")
 

@@ -333,7 +333,11 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 "nu": [NU] * n + [0],
                 "ng": stage_rows,
                 "error_on_fail": False,
-                "hpipm": {"iter_max": 50, "warm_start": 1},
+                "hpipm": {
+                    "iter_max": config.qp_max_iterations,
+                    "mode": config.qp_mode,
+                    "warm_start": 1,
+                },
             },
         }
         solver = ca.nlpsol("case_mpc", "sqpmethod", nlp, {**options, **compiled})
