@@ -175,3 +175,14 @@ def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:
     assert not output.diagnostics.fallback
     free = controller.act(_observation(speed_mps=10.0), DRY)
     assert free.accel_mps2 > 0.0
+
+
+def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
+    strict = make_mpc("case-mpc", MpcConfig(time_budget_s=1e-9, enforce_time_budget=True))
+    output = strict.act(_observation(), DRY)
+    assert output.diagnostics.fallback
+    assert "budget" in output.diagnostics.reason
+    relaxed = make_mpc("case-mpc", MpcConfig(time_budget_s=1e-9))
+    reported = relaxed.act(_observation(), DRY)
+    assert not reported.diagnostics.fallback
+    assert reported.diagnostics.reason == "over the time budget"

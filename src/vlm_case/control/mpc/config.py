@@ -68,7 +68,10 @@ class MpcConfig:
         max_iterations, tolerance, mu_init: solver settings.
         qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
             balance, robust) for the RTI mode's QP.
-        time_budget_s: a solve slower than this is reported (the action is still applied).
+        time_budget_s: a solve slower than this is reported as over budget.
+        enforce_time_budget: apply the fallback instead of an over-budget solution (its plan is
+            kept as the next warm start). Off by default: wall time would make a simulated run
+            depend on the machine's speed, and runs must be reproducible for their seed.
         braking_floor_mps2: the braking floor of the envelope rows in the solver. The monitor
             keeps the envelope's own (0.1 m/s^2); in the solver a higher floor bounds d_lon's
             growth (v^2 / 2b) in predicted states that are already past the friction limit
@@ -102,6 +105,7 @@ class MpcConfig:
     tolerance: float = 1e-6
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
+    enforce_time_budget: bool = False
     braking_floor_mps2: float = 0.5
     jit: bool = False
     smoothing: SmoothingWidths = field(

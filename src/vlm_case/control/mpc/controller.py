@@ -195,6 +195,12 @@ class MpcController:
             np.asarray(result["lam_x"]).ravel(),
             np.asarray(result["lam_g"]).ravel(),
         )
+        late = time.perf_counter() - start > config.time_budget_s
+        if late and config.enforce_time_budget:
+            # Too late for this control period: the plan is kept as the next warm start, but
+            # the action applied now is the fallback (SPEC §4).
+            reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
+            return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = float(solution[NX]), float(solution[NX + 1])
         self._last_command = (accel, steer)
         slack = float(
@@ -214,7 +220,7 @@ class MpcController:
                 status=status,
                 slack_used=slack,
                 fallback=False,
-                reason="" if elapsed <= config.time_budget_s else "over the time budget",
+                reason="over the time budget" if late else "",
                 active_constraints=self._active_first_stage(constraints),
             ),
         )
