@@ -168,11 +168,10 @@ class MpcController:
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
         excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
-        # A converging solver must deliver a consistent plan; a real-time iteration is
-        # inexact by design, so only the rows that bind the first action must hold.
-        checked = (
-            problem.first_stage_hard_rows if config.solver is SolverKind.RTI else problem.hard_rows
-        )
+        # A converging solver must deliver a consistent plan. A real-time iteration is inexact
+        # by design: its first action is checked on the initial state and steering rate, and
+        # its (linearised) friction circle is enforced exactly below by projection.
+        checked = problem.rti_checked_rows if config.solver is SolverKind.RTI else problem.hard_rows
         violation = float(np.max(excess[checked], initial=0.0))
         iterations = int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", "unknown"))
@@ -202,6 +201,8 @@ class MpcController:
             reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = float(solution[NX]), float(solution[NX + 1])
+        if config.solver is SolverKind.RTI:
+            accel, steer = self._onto_friction_circle(accel, steer, x0, used)
         self._last_command = (accel, steer)
         slack = float(
             sum(
@@ -224,6 +225,31 @@ class MpcController:
                 active_constraints=self._active_first_stage(constraints),
             ),
         )
+
+    def _onto_friction_circle(
+        self, accel: float, steer: float, x0: np.ndarray, theta: EnvelopeParameters
+    ) -> tuple[float, float]:
+        """Scale the first action radially onto the friction circle if it lies outside.
+
+        The circle acts on the acceleration the command produces after one step of the lag
+        (``a_next``) and the lateral acceleration of the steer at the current speed, as the
+        NLP's ``fric0`` row does; the real-time iteration only satisfies its linearisation.
+        """
+        config, envelope = self.config, self.config.envelope_for_mpc(self.envelope)
+        speed, a_act = float(x0[2]), float(x0[5])
+        gain = config.step_s / config.accel_lag_s
+        accel_next = a_act + gain * (accel - a_act)
+        lateral = speed**2 * math.tan(steer) / envelope.wheelbase_m
+        limit = envelope.friction_margin * theta.friction_coeff * envelope.gravity_mps2
+        demand = math.hypot(accel_next, lateral)
+        if demand <= limit:
+            return accel, steer
+        scale = limit / demand
+        accel = a_act + (scale * accel_next - a_act) / gain
+        accel = min(max(accel, config.accel_min_mps2), config.accel_max_mps2)
+        if speed > 0.0:
+            steer = math.atan(scale * lateral * envelope.wheelbase_m / speed**2)
+        return accel, steer
 
     def _active_first_stage(self, constraints: np.ndarray) -> tuple[str, ...]:
         problem = self._problem

@@ -86,14 +86,13 @@ class MpcProblem:
     constraint_names: tuple[str, ...]
 
     @property
-    def first_stage_hard_rows(self) -> np.ndarray:
-        """Hard rows that bind the first action: initial state, stage-0 dynamics and limits."""
+    def rti_checked_rows(self) -> np.ndarray:
+        """Rows a real-time iteration's first action must satisfy: initial state, steer rate."""
         return np.array(
             [
                 i
-                for i in self.hard_rows
-                if self.constraint_names[i].startswith(("init", "dyn0_"))
-                or self.constraint_names[i] in ("fric0", "steer_rate0")
+                for i, name in enumerate(self.constraint_names)
+                if name.startswith("init") or name == "steer_rate0"
             ],
             dtype=np.intp,
         )
