@@ -78,6 +78,8 @@ class MpcConfig:
             of a curve ahead, which otherwise swamps the cost and stalls the solver.
         jit: compile the NLP's functions with the system C compiler (faster solves, a build
             of some seconds).
+        rti_backup: when fatrop or IPOPT fails, try one real-time iteration of the same
+            problem before the braking fallback.
         smoothing: widths of the smooth max/abs inside the envelope rows.
         weights: the cost weights.
     """
@@ -99,13 +101,14 @@ class MpcConfig:
     time_headway_s: float = 1.2
     follow_range_m: float = 80.0
     solver: SolverKind = SolverKind.FATROP
-    max_iterations: int = 100
+    max_iterations: int = 30
     qp_max_iterations: int = 15
     qp_mode: str = "speed"
     tolerance: float = 1e-6
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
     enforce_time_budget: bool = False
+    rti_backup: bool = True
     braking_floor_mps2: float = 0.5
     jit: bool = False
     smoothing: SmoothingWidths = field(

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,6 +43,21 @@ MAX_OBSERVABILITY = 1.0 - 1e-9
 """o_f is kept just below 1 so the margin's (1 - o_f)^alpha stays differentiable."""
 
 
+@dataclass(frozen=True)
+class _Attempt:
+    """One solver call's outcome."""
+
+    usable: bool
+    solution: np.ndarray
+    constraints: np.ndarray
+    multipliers: tuple[np.ndarray, np.ndarray]
+    iterations: int
+    status: str
+    reason: str
+    accel_mps2: float
+    steer_rad: float
+
+
 class MpcController:
     """A receding-horizon controller over the envelope (see module docstring).
 
@@ -56,6 +72,11 @@ class MpcController:
         self.config = config
         self.envelope = envelope if envelope is not None else EnvelopeConfig()
         self._problem: MpcProblem = build_problem(config, self.envelope)
+        # A converging solver that fails falls back first on one real-time iteration of the
+        # same problem from the same warm start, and only then on the braking fallback.
+        self._backup: MpcProblem | None = None
+        if config.solver is not SolverKind.RTI and config.rti_backup:
+            self._backup = build_problem(replace(config, solver=SolverKind.RTI), self.envelope)
         self._previous: np.ndarray | None = None
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
         self._last_command = (0.0, 0.0)
@@ -150,59 +171,28 @@ class MpcController:
             float(follow),
             observation.lane_width_m,
         )
-        arguments = {
-            "x0": self._initial_guess(x0),
-            "p": parameters,
-            "lbx": problem.lbx,
-            "ubx": problem.ubx,
-            "lbg": problem.lbg,
-            "ubg": problem.ubg,
-        }
-        if self._multipliers is not None:
-            arguments["lam_x0"], arguments["lam_g0"] = self._multipliers
-        try:
-            result = problem.solver(**arguments)
-        except RuntimeError as error:
-            return self._fallback(observation, used, start, f"solver error: {error}")
-        stats = problem.solver.stats()
-        solution = np.asarray(result["x"]).ravel()
-        constraints = np.asarray(result["g"]).ravel()
-        excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
-        # A converging solver must deliver a consistent plan. A real-time iteration is inexact
-        # by design: its first action is checked on the initial state and steering rate, and
-        # its (linearised) friction circle is enforced exactly below by projection.
-        checked = problem.rti_checked_rows if config.solver is SolverKind.RTI else problem.hard_rows
-        violation = float(np.max(excess[checked], initial=0.0))
-        iterations = int(stats.get("iter_count", 0))
-        status = str(stats.get("return_status", "unknown"))
-        usable = bool(stats.get("success", False)) or violation < FEASIBILITY_TOL
-        finite = bool(np.isfinite(solution).all())
-        if not usable or not finite:
-            # A real-time iteration keeps improving its iterate from step to step, so RTI
-            # keeps it as the next warm start; a converging solver starts afresh.
-            keep = finite and config.solver is SolverKind.RTI
-            self._previous = solution if keep else None
-            self._multipliers = (
-                (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
-                if keep
-                else None
-            )
-            reason = f"solver status {status}, violation {violation:.2e}"
+        guess = self._initial_guess(x0)
+        attempt = self._solve(problem, config.solver, guess, parameters, x0, used)
+        if attempt is None and self._backup is not None:
+            attempt = self._solve(self._backup, SolverKind.RTI, guess, parameters, x0, used)
+        if isinstance(attempt, str):
+            return self._fallback(observation, used, start, attempt)
+        if attempt is None or not attempt.usable:
+            reason = "no usable solution" if attempt is None else attempt.reason
+            iterations = 0 if attempt is None else attempt.iterations
+            status = "failed" if attempt is None else attempt.status
             return self._fallback(observation, used, start, reason, iterations, status)
+        solution, constraints = attempt.solution, attempt.constraints
+        iterations, status = attempt.iterations, attempt.status
         self._previous = solution
-        self._multipliers = (
-            np.asarray(result["lam_x"]).ravel(),
-            np.asarray(result["lam_g"]).ravel(),
-        )
+        self._multipliers = attempt.multipliers
         late = time.perf_counter() - start > config.time_budget_s
         if late and config.enforce_time_budget:
             # Too late for this control period: the plan is kept as the next warm start, but
             # the action applied now is the fallback (SPEC §4).
             reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
             return self._fallback(observation, used, start, reason, iterations, status)
-        accel, steer = float(solution[NX]), float(solution[NX + 1])
-        if config.solver is SolverKind.RTI:
-            accel, steer = self._onto_friction_circle(accel, steer, x0, used)
+        accel, steer = attempt.accel_mps2, attempt.steer_rad
         self._last_command = (accel, steer)
         slack = float(
             sum(
@@ -224,6 +214,71 @@ class MpcController:
                 reason="over the time budget" if late else "",
                 active_constraints=self._active_first_stage(constraints),
             ),
+        )
+
+    def _solve(
+        self,
+        problem: MpcProblem,
+        solver: SolverKind,
+        guess: np.ndarray,
+        parameters: np.ndarray,
+        x0: np.ndarray,
+        theta: EnvelopeParameters,
+    ) -> _Attempt | str | None:
+        """One solver call. Returns the attempt, an error message, or None if unusable."""
+        arguments = {
+            "x0": guess,
+            "p": parameters,
+            "lbx": problem.lbx,
+            "ubx": problem.ubx,
+            "lbg": problem.lbg,
+            "ubg": problem.ubg,
+        }
+        if self._multipliers is not None and problem is self._problem:
+            arguments["lam_x0"], arguments["lam_g0"] = self._multipliers
+        try:
+            result = problem.solver(**arguments)
+        except RuntimeError as error:
+            return f"solver error: {error}"
+        stats = problem.solver.stats()
+        solution = np.asarray(result["x"]).ravel()
+        constraints = np.asarray(result["g"]).ravel()
+        lam_g = np.asarray(result["lam_g"]).ravel()
+        if problem is self._backup:
+            lam_g[problem.dynamics_rows] *= -1.0  # its gap rows carry the opposite sign
+        multipliers = (np.asarray(result["lam_x"]).ravel(), lam_g)
+        excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
+        # A converging solver must deliver a consistent plan. A real-time iteration is inexact
+        # by design: its first action is checked on the initial state and steering rate, and
+        # its (linearised) friction circle is enforced exactly by projection.
+        rti = solver is SolverKind.RTI
+        checked = problem.rti_checked_rows if rti else problem.hard_rows
+        violation = float(np.max(excess[checked], initial=0.0))
+        status = str(stats.get("return_status", "unknown"))
+        if rti and problem is self._backup:
+            status = f"rti backup ({status})"
+        finite = bool(np.isfinite(solution).all())
+        usable = finite and (bool(stats.get("success", False)) or violation < FEASIBILITY_TOL)
+        accel, steer = float(solution[NX]), float(solution[NX + 1])
+        if usable and rti:
+            accel, steer = self._onto_friction_circle(accel, steer, x0, theta)
+        if not usable and rti and finite:
+            # A real-time iteration keeps improving its iterate from step to step.
+            self._previous, self._multipliers = solution, multipliers
+        elif not usable:
+            self._previous, self._multipliers = None, None
+            if self._backup is not None and problem is self._problem:
+                return None  # let the backup try
+        return _Attempt(
+            usable=usable,
+            solution=solution,
+            constraints=constraints,
+            multipliers=multipliers,
+            iterations=int(stats.get("iter_count", 0)),
+            status=status,
+            reason=f"solver status {status}, violation {violation:.2e}",
+            accel_mps2=accel,
+            steer_rad=steer,
         )
 
     def _onto_friction_circle(

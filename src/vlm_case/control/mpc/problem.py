@@ -86,6 +86,14 @@ class MpcProblem:
     constraint_names: tuple[str, ...]
 
     @property
+    def dynamics_rows(self) -> np.ndarray:
+        """Indices of the dynamics (gap-closing) rows."""
+        return np.array(
+            [i for i, name in enumerate(self.constraint_names) if name.startswith("dyn")],
+            dtype=np.intp,
+        )
+
+    @property
     def rti_checked_rows(self) -> np.ndarray:
         """Rows a real-time iteration's first action must satisfy: initial state, steer rate."""
         return np.array(
