@@ -3,7 +3,8 @@
 1. Record: VLM-CASE-MPC (fatrop) drives Town04 at 90 km/h on snow behind a lead that brakes
    to a stop (C3); every observation and theta it received is kept.
 2. Replay: a fresh controller per solver mode acts on the same observations in order (warm
-   starting from its own previous solutions), timed on this one process.
+   starting from its own previous solutions), timed on this one process. Each mode runs
+   with its defaults; the IPOPT reference runs to convergence (200 iterations, no backup).
 3. Report per mode: solve time median / p95 / p99 / max, iterations, fallbacks, and the
    largest difference of its actions from the IPOPT reference's.
 """
@@ -80,7 +81,11 @@ def replay(
     steps: list[tuple[Observation, EnvelopeParameters]], solver: SolverKind
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Solve times (s), iterations, fallback flags and actions of one mode over the steps."""
-    controller = make_mpc("case-mpc", MpcConfig(solver=solver))
+    config = MpcConfig(solver=solver)
+    if solver is SolverKind.IPOPT:
+        # The reference: run to convergence, on its own.
+        config = MpcConfig(solver=solver, max_iterations=200, rti_backup=False)
+    controller = make_mpc("case-mpc", config)
     times, iterations, fallbacks, actions = [], [], [], []
     for observation, theta in steps:
         start = time.perf_counter()
