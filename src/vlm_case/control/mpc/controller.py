@@ -71,6 +71,7 @@ class MpcController:
         self.name = name
         self.config = config
         self.envelope = envelope if envelope is not None else EnvelopeConfig()
+        self._rows = config.envelope_for_mpc(self.envelope)  # the envelope as the rows use it
         self._problem: MpcProblem = build_problem(config, self.envelope)
         # A converging solver that fails falls back first on one real-time iteration of the
         # same problem from the same warm start, and only then on the braking fallback.
@@ -290,7 +291,7 @@ class MpcController:
         (``a_next``) and the lateral acceleration of the steer at the current speed, as the
         NLP's ``fric0`` row does; the real-time iteration only satisfies its linearisation.
         """
-        config, envelope = self.config, self.config.envelope_for_mpc(self.envelope)
+        config, envelope = self.config, self._rows
         speed, a_act = float(x0[2]), float(x0[5])
         gain = config.step_s / config.accel_lag_s
         accel_next = a_act + gain * (accel - a_act)
@@ -307,19 +308,13 @@ class MpcController:
         return accel, steer
 
     def _active_first_stage(self, constraints: np.ndarray) -> tuple[str, ...]:
+        """Names of the first stage's rows that sit at a bound."""
         problem = self._problem
-        active = []
-        for index, name in enumerate(problem.constraint_names):
-            if name.startswith(("dyn", "init")) or not name.endswith("0"):
-                continue
-            if (
-                min(
-                    constraints[index] - problem.lbg[index], problem.ubg[index] - constraints[index]
-                )
-                < 1e-6
-            ):
-                active.append(name)
-        return tuple(active)
+        rows = problem.first_stage_rows
+        room = np.minimum(
+            constraints[rows] - problem.lbg[rows], problem.ubg[rows] - constraints[rows]
+        )
+        return tuple(problem.constraint_names[i] for i in rows[room < 1e-6])
 
     def _fallback(
         self,

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
@@ -84,8 +85,10 @@ class MpcProblem:
     layout: ParameterLayout
     n_variables: int
     constraint_names: tuple[str, ...]
+    constraint_stages: tuple[int, ...]
 
-    @property
+    # The row sets below are read on every solve: computed once per problem.
+    @cached_property
     def dynamics_rows(self) -> np.ndarray:
         """Indices of the dynamics (gap-closing) rows."""
         return np.array(
@@ -93,7 +96,7 @@ class MpcProblem:
             dtype=np.intp,
         )
 
-    @property
+    @cached_property
     def rti_checked_rows(self) -> np.ndarray:
         """Rows a real-time iteration's first action must satisfy: initial state, steer rate."""
         return np.array(
@@ -105,12 +108,26 @@ class MpcProblem:
             dtype=np.intp,
         )
 
-    @property
+    @cached_property
     def hard_rows(self) -> np.ndarray:
         """Indices of the constraints that must hold (not the slackened envelope rows)."""
         soft = ("rss", "latL", "latR", "corner", "path")
         return np.array(
             [i for i, name in enumerate(self.constraint_names) if not name.startswith(soft)],
+            dtype=np.intp,
+        )
+
+    @cached_property
+    def first_stage_rows(self) -> np.ndarray:
+        """Stage-0 rows other than dynamics and the initial state (the first action's)."""
+        return np.array(
+            [
+                i
+                for i, (name, stage) in enumerate(
+                    zip(self.constraint_names, self.constraint_stages, strict=True)
+                )
+                if stage == 0 and not name.startswith(("dyn", "init"))
+            ],
             dtype=np.intp,
         )
 
@@ -173,6 +190,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     ubg: list[float] = []
     equality: list[bool] = []
     names: list[str] = []
+    stages: list[int] = []
     stage_rows = [0] * (n + 1)  # non-dynamics rows per stage (HPIPM's ng)
     current_stage = 0
 
@@ -182,6 +200,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         ubg.append(high)
         equality.append(low == high)
         names.append(name)
+        stages.append(current_stage)
         if not name.startswith("dyn"):
             stage_rows[current_stage] += 1
 
@@ -374,4 +393,5 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         layout=layout,
         n_variables=len(lbx),
         constraint_names=tuple(names),
+        constraint_stages=tuple(stages),
     )
