@@ -3,6 +3,7 @@ out."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -11,6 +12,7 @@ from numpy.typing import NDArray
 
 from vlm_case.context.labels import SceneContext
 from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.envelope.envelope import LaneState
 
 FloatArray = NDArray[np.float64]
 
@@ -54,6 +56,19 @@ class Observation:
     lead_valid: bool
     gap_m: float
     lead_speed_mps: float
+
+
+def lane_state(observation: Observation, curvature_ahead_1pm: float) -> LaneState:
+    """The envelope's view of an observation (no lead: an infinite gap)."""
+    return LaneState(
+        lateral_offset_m=observation.lateral_offset_m,
+        heading_error_rad=observation.heading_error_rad,
+        speed_mps=observation.speed_mps,
+        gap_m=observation.gap_m if observation.lead_valid else math.inf,
+        lead_speed_mps=observation.lead_speed_mps,
+        lane_width_m=observation.lane_width_m,
+        curvature_ahead_1pm=curvature_ahead_1pm,
+    )
 
 
 @dataclass(frozen=True, slots=True)

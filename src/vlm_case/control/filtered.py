@@ -7,14 +7,13 @@ empty the filter applies the proper response and the diagnostics say so.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 
 from vlm_case.context.mapping import EnvelopeParameters
-from vlm_case.control.base import Controller, ControlOutput, Observation
+from vlm_case.control.base import Controller, ControlOutput, Observation, lane_state
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
-from vlm_case.envelope.envelope import Action, LaneState
+from vlm_case.envelope.envelope import Action
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
 
@@ -51,16 +50,7 @@ class SafetyFilteredController:
             observation.s_m,
             window,
         )
-        gap = observation.gap_m if observation.lead_valid else math.inf
-        state = LaneState(
-            lateral_offset_m=observation.lateral_offset_m,
-            heading_error_rad=observation.heading_error_rad,
-            speed_mps=observation.speed_mps,
-            gap_m=gap,
-            lead_speed_mps=observation.lead_speed_mps,
-            lane_width_m=observation.lane_width_m,
-            curvature_ahead_1pm=float(curvature[0]),
-        )
+        state = lane_state(observation, float(curvature[0]))
         result = filter_action(
             state, Action(desired.accel_mps2, desired.steer_rad), theta, self.envelope
         )

@@ -23,11 +23,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vlm_case.context.mapping import EnvelopeParameters
-from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
+from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.problem import NU, NX, MpcProblem, build_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
-from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
+from vlm_case.envelope.envelope import Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
 
@@ -326,23 +326,24 @@ class MpcController:
         status: str = "fallback",
     ) -> ControlOutput:
         """Brake at b(mu) while holding the lane, filtered into U_safe."""
-        speed = observation.speed_mps if math.isfinite(observation.speed_mps) else 0.0
-        e_y = observation.lateral_offset_m if math.isfinite(observation.lateral_offset_m) else 0.0
-        e_psi = (
-            observation.heading_error_rad if math.isfinite(observation.heading_error_rad) else 0.0
+
+        # The fallback must act even on a broken observation: read what is not finite as
+        # centred, at rest, and without a lead.
+        def clean(value: float) -> float:
+            return value if math.isfinite(value) else 0.0
+
+        gap_known = observation.lead_valid and math.isfinite(observation.gap_m)
+        sane = replace(
+            observation,
+            lateral_offset_m=clean(observation.lateral_offset_m),
+            heading_error_rad=clean(observation.heading_error_rad),
+            speed_mps=max(clean(observation.speed_mps), 0.0),
+            lead_valid=gap_known,
+            lead_speed_mps=max(clean(observation.lead_speed_mps), 0.0),
         )
+        e_y, e_psi = sane.lateral_offset_m, sane.heading_error_rad
         curvature = float(observation.preview_curvature_1pm[0])
-        state = LaneState(
-            lateral_offset_m=e_y,
-            heading_error_rad=e_psi,
-            speed_mps=max(speed, 0.0),
-            gap_m=observation.gap_m
-            if observation.lead_valid and math.isfinite(observation.gap_m)
-            else math.inf,
-            lead_speed_mps=max(observation.lead_speed_mps, 0.0),
-            lane_width_m=observation.lane_width_m,
-            curvature_ahead_1pm=abs(curvature),  # the braking available here, now
-        )
+        state = lane_state(sane, abs(curvature))  # the braking available here, now
         braking = float(
             evaluate_envelope(state, Action(0.0, 0.0), theta, self.envelope).braking_mps2
         )
