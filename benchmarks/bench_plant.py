@@ -13,13 +13,14 @@ import time
 
 import numpy as np
 
-from vlm_case.sim.plant import Plant, PlantBackend
+from vlm_case.codegen import CompileMode
+from vlm_case.sim.plant import Plant
 from vlm_case.sim.vehicle import initial_state
 
 SIM_SECONDS = 20.0
 
 
-def _ours(backend: PlantBackend) -> float:
+def _ours(backend: CompileMode) -> float:
     plant = Plant(backend=backend)
     plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=20.0))
     periods = round(SIM_SECONDS / plant.period_s)
@@ -50,8 +51,8 @@ def _commonroad(sim_seconds: float) -> float:
 
 def main() -> None:
     """Print simulated-seconds per wall-second for each backend and the reference."""
-    compiled = _ours(PlantBackend.COMPILED)
-    interpreted = _ours(PlantBackend.INTERPRETED)
+    compiled = _ours(CompileMode.COMPILED)
+    interpreted = _ours(CompileMode.INTERPRETED)
     reference = _commonroad(2.0)
     figures = {
         "machine": platform.machine(),

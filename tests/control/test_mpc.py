@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.control.mpc.problem import NX
 from vlm_case.control.mpc.variants import VARIANTS, make_mpc
 
 PREVIEW = np.arange(0.0, 151.0, 5.0)
@@ -157,6 +159,50 @@ def test_solver_modes_agree_on_the_converged_problem(
         actions.append((output.accel_mps2, output.steer_rad))
     assert actions[0][0] == pytest.approx(actions[1][0], abs=1e-3)
     assert actions[0][1] == pytest.approx(actions[1][1], abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("observation", "theta"),
+    [
+        (_observation(), DRY),
+        (
+            _observation(lead_valid=True, gap_m=45.0, lead_speed_mps=18.0),
+            EnvelopeParameters(0.8, 0.5),
+        ),
+    ],
+    ids=["free", "following"],
+)
+def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
+    observation: Observation, theta: EnvelopeParameters
+) -> None:
+    # The RTI mode takes one SQP step per control step; repeated on one fixed problem (no
+    # shift, same initial state) its iterates must reach the converged solution. On snow with
+    # the friction circle active the full-step Gauss-Newton iteration can instead cycle
+    # (about 0.1 m/s^2 in the first action): that mode is inexact by design, and
+    # ``vlm-case bench mpc`` reports its closed-loop deviation from IPOPT.
+    reference = make_mpc("case-mpc", MpcConfig(max_iterations=300, tolerance=1e-8))
+    expected = reference.act(observation, theta)
+    assert not expected.diagnostics.fallback
+    rti = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    x0, parameters = rti.problem_inputs(observation, rti.theta_in_use(theta))
+    problem = rti._problem
+    solver: Any = problem.solver
+    guess = rti._initial_guess(x0)
+    warm: dict[str, object] = {}
+    for _ in range(30):
+        result = solver(
+            x0=guess,
+            p=parameters,
+            lbx=problem.lbx,
+            ubx=problem.ubx,
+            lbg=problem.lbg,
+            ubg=problem.ubg,
+            **warm,
+        )
+        guess = np.asarray(result["x"]).ravel()
+        warm = {"lam_x0": result["lam_x"], "lam_g0": result["lam_g"]}
+    assert guess[NX] == pytest.approx(expected.accel_mps2, abs=1e-6)
+    assert guess[NX + 1] == pytest.approx(expected.steer_rad, abs=1e-6)
 
 
 def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:

@@ -28,16 +28,21 @@ def bench_mpc(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     lines = [
         f"{report['episode']} on {report['machine']}",
         f"{'solver':8s}{'steps':>6s}{'median':>9s}{'p95':>8s}{'p99':>8s}{'max':>8s} ms"
-        f"{'iter med':>10s}{'max':>5s}{'fallb.':>7s}{'max|da|':>9s}{'max|dd|':>9s}",
+        f"{'iter med':>10s}{'max':>5s}{'fallb.':>7s}{'max|da|':>9s}{'max|dd|':>9s}"
+        f"{'med/ipopt':>11s}{'p99/ipopt':>10s}",
     ]
+    ratios = report["ratios_to_ipopt"]
     for row in report["solvers"]:
         lines.append(
             f"{row['solver']:8s}{row['steps']:6d}{row['median_ms']:9.2f}{row['p95_ms']:8.2f}"
             f"{row['p99_ms']:8.2f}{row['max_ms']:8.2f}   {row['median_iterations']:8.0f}"
             f"{row['max_iterations']:5d}{row['fallbacks']:7d}{row['max_accel_diff_mps2']:9.3f}"
-            f"{row['max_steer_diff_rad']:9.4f}"
+            f"{row['max_steer_diff_rad']:9.4f}{ratios[row['solver']]['median']:11.2f}"
+            f"{ratios[row['solver']]['p99']:10.2f}"
         )
     lines.append("(differences are from the IPOPT reference's actions on the same observations;")
     worst = max(row["max_accel_diff_both_solved_mps2"] for row in report["solvers"])
     lines.append(f" where neither fell back, the largest |da| is {worst:.4f} m/s^2)")
+    if not all(row["compiled"] for row in report["solvers"]):
+        lines.append("note: some modes ran interpreted (no C compiler); expect slower solves")
     return CommandResult(text="\n".join(lines), data=report)

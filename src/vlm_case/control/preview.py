@@ -38,11 +38,8 @@ def curvature_over_window(
     distance does not limit the stop.
     """
     starts = np.atleast_1d(np.asarray(start_s_m, dtype=np.float64))
-    windows = np.broadcast_to(np.asarray(window_m, dtype=np.float64), starts.shape)
-    magnitude = np.abs(preview_curvature_1pm)
+    ends = starts + np.broadcast_to(np.asarray(window_m, dtype=np.float64), starts.shape)
     here = np.abs(np.interp(starts, preview_s_m, preview_curvature_1pm))
-    result = np.empty_like(starts)
-    for i, (start, window) in enumerate(zip(starts, windows, strict=True)):
-        inside = (preview_s_m >= start) & (preview_s_m <= start + window)
-        result[i] = max(float(here[i]), float(magnitude[inside].max(initial=0.0)))
-    return result
+    inside = (preview_s_m[None, :] >= starts[:, None]) & (preview_s_m[None, :] <= ends[:, None])
+    ahead = np.where(inside, np.abs(preview_curvature_1pm)[None, :], 0.0).max(axis=1, initial=0.0)
+    return np.asarray(np.maximum(here, ahead), dtype=np.float64)

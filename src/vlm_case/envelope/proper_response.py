@@ -38,6 +38,11 @@ def _travel(
     return distance, speed_mps + accel_mps2 * moving
 
 
+EDGE_TOLERANCE_M = 1e-9
+"""Clearance below zero that still counts as on the edge: a footprint started exactly on the
+edge reads -5e-16 m after the arithmetic of its own clearance."""
+
+
 @dataclass(frozen=True)
 class LongitudinalResponse:
     """Ego and lead motion during the longitudinal proper response.
@@ -134,8 +139,8 @@ class LateralResponse:
 
     @property
     def crossed_edge(self) -> bool:
-        """True if the footprint reached beyond either lane edge."""
-        return min(self.min_clearance_left_m, self.min_clearance_right_m) < 0.0
+        """True if the footprint reached beyond either lane edge (by more than rounding)."""
+        return min(self.min_clearance_left_m, self.min_clearance_right_m) < -EDGE_TOLERANCE_M
 
 
 def lateral_proper_response(

@@ -61,6 +61,7 @@ class SolverReport:
     max_accel_diff_mps2: float
     max_steer_diff_rad: float
     max_accel_diff_both_solved_mps2: float
+    compiled: bool
 
     def to_json(self) -> dict[str, Any]:
         """Plain values for ``--json``."""
@@ -79,8 +80,8 @@ def record_episode(
 
 def replay(
     steps: list[tuple[Observation, EnvelopeParameters]], solver: SolverKind
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Solve times (s), iterations, fallback flags and actions of one mode over the steps."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Solve times (s), iterations, fallback flags, actions of one mode; compiled or not."""
     config = MpcConfig(solver=solver)
     if solver is SolverKind.IPOPT:
         # The reference: run to convergence, on its own.
@@ -94,7 +95,8 @@ def replay(
         iterations.append(output.diagnostics.iterations)
         fallbacks.append(output.diagnostics.fallback)
         actions.append((output.accel_mps2, output.steer_rad))
-    return np.array(times), np.array(iterations), np.array(fallbacks), np.array(actions)
+    compiled = controller._problem.compiled
+    return np.array(times), np.array(iterations), np.array(fallbacks), np.array(actions), compiled
 
 
 def benchmark_solvers(
@@ -107,7 +109,7 @@ def benchmark_solvers(
     reference = results[SolverKind.IPOPT][3]
     reference_ok = ~results[SolverKind.IPOPT][2]
     reports = []
-    for kind, (times, iterations, fallbacks, actions) in results.items():
+    for kind, (times, iterations, fallbacks, actions, compiled) in results.items():
         ms = 1e3 * times
         difference = np.abs(actions - reference)
         both = reference_ok & ~fallbacks
@@ -125,6 +127,7 @@ def benchmark_solvers(
                 max_accel_diff_mps2=float(difference[:, 0].max()),
                 max_steer_diff_rad=float(difference[:, 1].max()),
                 max_accel_diff_both_solved_mps2=float(difference[both, 0].max(initial=0.0)),
+                compiled=compiled,
             )
         )
     ipopt = reports[0]

@@ -9,13 +9,7 @@ compiles when it can and falls back to the interpreter with a warning when it ca
 
 from __future__ import annotations
 
-import enum
-import hashlib
-import inspect
 import os
-import shutil
-import subprocess
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -23,75 +17,22 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.sim import tyres, vehicle, vehicle_params
+from vlm_case.codegen import CompileError, CompileMode, compile_cached
 from vlm_case.sim.vehicle import STATE_NAMES, FloatArray, PlantState, build_stepper
 from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import InvalidInputError, require_in_range
 
-CACHE_ENV = "VLM_CASE_CACHE_DIR"
-"""Environment variable naming the cache directory for compiled plants."""
 
+def compile_stepper(function: ca.Function) -> ca.Function:
+    """Compile ``function`` to a cached shared library and load it (CompileError if no cc)."""
 
-class PlantBackend(enum.StrEnum):
-    """How the stepper runs."""
+    def generate(folder: Path) -> Path:
+        generator = ca.CodeGenerator("plant_step.c", {"with_header": False})
+        generator.add(function)
+        generator.generate(f"{folder}{os.sep}")
+        return folder / "plant_step.c"
 
-    AUTO = "auto"
-    COMPILED = "compiled"
-    INTERPRETED = "interpreted"
-
-
-def cache_dir() -> Path:
-    """Where compiled plants are kept (``$VLM_CASE_CACHE_DIR`` or ``~/.cache/vlm-case``)."""
-    configured = os.environ.get(CACHE_ENV)
-    base = Path(configured) if configured else Path.home() / ".cache" / "vlm-case"
-    return base / "plants"
-
-
-def _cache_key(parameters: VehicleParameters, dt_s: float, substeps: int) -> str:
-    digest = hashlib.sha256()
-    for part in (
-        repr(parameters),
-        repr((dt_s, substeps)),
-        str(getattr(ca, "__version__", "unknown")),
-        inspect.getsource(vehicle),
-        inspect.getsource(tyres),
-        inspect.getsource(vehicle_params),
-    ):
-        digest.update(part.encode())
-    return digest.hexdigest()[:20]
-
-
-def compile_stepper(function: ca.Function, key: str) -> ca.Function:
-    """Compile ``function`` to a cached shared library and load it (raises OSError if no cc)."""
-    library = cache_dir() / f"plant_{key}.so"
-    if not library.exists():
-        compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-        if compiler is None:
-            raise OSError("no C compiler found (set CC or install gcc)")
-        library.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as scratch:
-            generator = ca.CodeGenerator("plant_step.c", {"with_header": False})
-            generator.add(function)
-            generator.generate(scratch + os.sep)
-            partial = Path(scratch) / library.name
-            subprocess.run(
-                [
-                    compiler,
-                    "-shared",
-                    "-fPIC",
-                    "-O2",
-                    "-o",
-                    str(partial),
-                    str(Path(scratch) / "plant_step.c"),
-                    "-lm",
-                ],
-                check=True,
-                capture_output=True,
-            )
-            # Move next to the target first, then rename: concurrent runs never see half a file.
-            staging = library.with_name(f"{library.name}.{os.getpid()}.tmp")
-            shutil.move(str(partial), str(staging))
-            os.replace(staging, library)
+    library = compile_cached(generate, "plants", ("-O2",))
     return ca.external(function.name(), str(library))
 
 
@@ -111,7 +52,7 @@ class Plant:
         *,
         dt_s: float = 0.001,
         period_s: float = 0.05,
-        backend: PlantBackend | str = PlantBackend.AUTO,
+        backend: CompileMode | str = CompileMode.AUTO,
     ) -> None:
         self.parameters = parameters if parameters is not None else VehicleParameters()
         require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
@@ -121,14 +62,14 @@ class Plant:
         self.dt_s = dt_s
         self.period_s = period_s
         stepper = build_stepper(self.parameters, dt_s, substeps)
-        choice = PlantBackend(backend)
-        self.backend = PlantBackend.INTERPRETED
-        if choice is not PlantBackend.INTERPRETED:
+        choice = CompileMode(backend)
+        self.backend = CompileMode.INTERPRETED
+        if choice is not CompileMode.INTERPRETED:
             try:
-                stepper = compile_stepper(stepper, _cache_key(self.parameters, dt_s, substeps))
-                self.backend = PlantBackend.COMPILED
-            except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
-                if choice is PlantBackend.COMPILED:
+                stepper = compile_stepper(stepper)
+                self.backend = CompileMode.COMPILED
+            except (CompileError, RuntimeError) as error:
+                if choice is CompileMode.COMPILED:
                     raise
                 warnings.warn(
                     f"plant runs interpreted (slower): compiling failed ({error})", stacklevel=2

@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field, replace
 
+from vlm_case.codegen import CompileMode
 from vlm_case.envelope.params import EnvelopeConfig, SmoothingWidths
 from vlm_case.validation import (
     ConfigError,
@@ -58,6 +59,13 @@ class MpcConfig:
         adapt_visibility: use the context's o_f (else o_f = 1).
         nominal_friction: mu assumed when friction is not adapted.
         corner_share: eta, share of mu g the cornering penalty leaves to lateral demand.
+        path_demand_tolerance: the path-demand penalty starts this fraction above the friction
+            circle's radius. At 0 it would repeat the hard circle exactly on a straight (with
+            step = lag, ``a_act`` at k+1 is the ``a`` the circle bounds at k): two parallel
+            active constraints whenever the car accelerates or brakes at the limit, which
+            stalls the interior point (on the ``bench mpc`` replay 68 of 1,180 fatrop solves
+            hit the iteration cap at 0, 7 at 0.05). In a curve the term still acts on the
+            under-steer it exists for: demand above the circle by more than this fraction.
         accel_min_mps2, accel_max_mps2, steer_max_rad: actuator bounds (hard).
         jerk_max_mps3, steer_rate_max_radps: rate limits between planned steps (hard).
         accel_lag_s: first-order actuator lag modelled in the prediction (the plant's).
@@ -65,7 +73,9 @@ class MpcConfig:
         follow_range_m: spacing is tracked only while the gap is below this.
         solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM, the
             fast mode) or ipopt (the reference).
-        max_iterations, tolerance, mu_init: solver settings.
+        max_iterations, tolerance, mu_init: solver settings (fatrop and IPOPT; tolerance is
+            the scaled NLP error, 1e-4: one more digit costs ~2 iterations per solve and moves
+            the applied action by less than the plant's actuator noise).
         qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
             balance, robust) for the RTI mode's QP.
         time_budget_s: a solve slower than this is reported as over budget.
@@ -76,8 +86,9 @@ class MpcConfig:
             keeps the envelope's own (0.1 m/s^2); in the solver a higher floor bounds d_lon's
             growth (v^2 / 2b) in predicted states that are already past the friction limit
             of a curve ahead, which otherwise swamps the cost and stalls the solver.
-        jit: compile the NLP's functions with the system C compiler (faster solves, a build
-            of some seconds).
+        compile_mode: compile the NLP's functions with the system C compiler (auto: when one is
+            found). Solves are ~1.5x faster; the first build of each problem takes ~10 s and
+            is cached on disk (:mod:`vlm_case.codegen`).
         rti_backup: when fatrop or IPOPT fails, try one real-time iteration of the same
             problem before the braking fallback.
         smoothing: widths of the smooth max/abs inside the envelope rows.
@@ -91,6 +102,7 @@ class MpcConfig:
     adapt_visibility: bool = True
     nominal_friction: float = 0.8
     corner_share: float = 0.7
+    path_demand_tolerance: float = 0.05
     accel_min_mps2: float = -8.0
     accel_max_mps2: float = 3.0
     steer_max_rad: float = 0.5
@@ -104,13 +116,13 @@ class MpcConfig:
     max_iterations: int = 30
     qp_max_iterations: int = 15
     qp_mode: str = "speed"
-    tolerance: float = 1e-6
+    tolerance: float = 1e-4
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
     enforce_time_budget: bool = False
     rti_backup: bool = True
     braking_floor_mps2: float = 0.5
-    jit: bool = False
+    compile_mode: CompileMode = CompileMode.AUTO
     smoothing: SmoothingWidths = field(
         default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )
@@ -137,6 +149,7 @@ class MpcConfig:
         require_in_range("corner_share", self.corner_share, 0.0, 1.0, low_inclusive=False)
         require_non_negative("standstill_spacing_m", self.standstill_spacing_m)
         require_non_negative("time_headway_s", self.time_headway_s)
+        require_in_range("path_demand_tolerance", self.path_demand_tolerance, 0.0, 1.0)
         if self.max_iterations < 1:
             raise ConfigError("max_iterations: must be >= 1")
         if self.qp_max_iterations < 1:
@@ -145,6 +158,8 @@ class MpcConfig:
             raise ConfigError(f"qp_mode: {self.qp_mode!r} is not speed_abs, speed, balance, robust")
         if not isinstance(self.solver, SolverKind):
             raise ConfigError(f"solver: expected one of {', '.join(SolverKind)}")
+        if not isinstance(self.compile_mode, CompileMode):
+            raise ConfigError(f"compile_mode: expected one of {', '.join(CompileMode)}")
 
     def envelope_for_mpc(self, envelope: EnvelopeConfig) -> EnvelopeConfig:
         """The envelope as the solver's rows use it: smoothed, with the solver's braking floor."""

@@ -106,9 +106,7 @@ class MpcController:
         """
         n, dt = self.config.horizon_steps, self.config.step_s
         if self._previous is not None:
-            speeds = np.array(
-                [self._previous[self._problem.stage_slice(k).start + 2] for k in range(1, n + 1)]
-            )
+            speeds = self._previous[self._problem.speed_indices]
         else:
             speeds = np.full(n, observation.speed_mps)
         speeds = np.maximum(speeds, 0.0)
@@ -133,11 +131,16 @@ class MpcController:
         shifted[:NX] = x0
         return shifted
 
-    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
-        """Solve the MPC for one control step (see module docstring)."""
-        start = time.perf_counter()
-        used = self.theta_in_use(theta)
-        config, problem = self.config, self._problem
+    def problem_inputs(
+        self, observation: Observation, used: EnvelopeParameters
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The initial state and the parameter vector of this step's NLP.
+
+        Args:
+            observation: what the car measures now.
+            used: the parameters this variant plans with (:meth:`theta_in_use`).
+        """
+        config = self.config
         follow = observation.lead_valid and observation.gap_m < config.follow_range_m
         speed_ref = observation.target_speed_mps
         if follow:
@@ -159,9 +162,9 @@ class MpcController:
             ]
         )
         if not np.isfinite(x0).all():
-            return self._fallback(observation, used, start, "observation is not finite")
+            return x0, np.empty(0)
         curvature, curvature_max = self._stage_curvatures(observation, used.friction_coeff)
-        parameters = problem.layout.pack(
+        parameters = self._problem.layout.pack(
             x0,
             curvature,
             curvature_max,
@@ -172,6 +175,16 @@ class MpcController:
             float(follow),
             observation.lane_width_m,
         )
+        return x0, parameters
+
+    def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
+        """Solve the MPC for one control step (see module docstring)."""
+        start = time.perf_counter()
+        used = self.theta_in_use(theta)
+        config, problem = self.config, self._problem
+        x0, parameters = self.problem_inputs(observation, used)
+        if not np.isfinite(x0).all():
+            return self._fallback(observation, used, start, "observation is not finite")
         guess = self._initial_guess(x0)
         attempt = self._solve(problem, config.solver, guess, parameters, x0, used)
         if attempt is None and self._backup is not None:
@@ -195,13 +208,7 @@ class MpcController:
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = attempt.accel_mps2, attempt.steer_rad
         self._last_command = (accel, steer)
-        slack = float(
-            sum(
-                solution[problem.stage_slice(k).start + NX + j]
-                for k in range(config.horizon_steps)
-                for j in (2, 3, 4)
-            )
-        )
+        slack = float(solution[problem.slack_indices].sum())
         elapsed = time.perf_counter() - start
         return ControlOutput(
             accel_mps2=accel,
@@ -239,9 +246,9 @@ class MpcController:
             arguments["lam_x0"], arguments["lam_g0"] = self._multipliers
         try:
             result = problem.solver(**arguments)
+            stats = problem.solver.stats()
         except RuntimeError as error:
             return f"solver error: {error}"
-        stats = problem.solver.stats()
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
         lam_g = np.asarray(result["lam_g"]).ravel()

@@ -21,13 +21,17 @@ circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from vlm_case.codegen import CompileError, CompileMode, compile_cached
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.envelope.casadi_twin import CASADI
 from vlm_case.envelope.envelope import envelope_terms
@@ -86,6 +90,7 @@ class MpcProblem:
     n_variables: int
     constraint_names: tuple[str, ...]
     constraint_stages: tuple[int, ...]
+    compiled: bool
 
     # The row sets below are read on every solve: computed once per problem.
     @cached_property
@@ -131,6 +136,20 @@ class MpcProblem:
             dtype=np.intp,
         )
 
+    @cached_property
+    def speed_indices(self) -> np.ndarray:
+        """Indices of the planned speeds v_1 .. v_N in the decision vector."""
+        stride = NX + NU
+        return np.arange(1, self.layout.horizon + 1) * stride + STATE.index("v")
+
+    @cached_property
+    def slack_indices(self) -> np.ndarray:
+        """Indices of the RSS and lateral slacks of every stage in the decision vector."""
+        stride = NX + NU
+        stages = np.arange(self.layout.horizon)[:, None] * stride + NX
+        columns = [CONTROL.index(name) for name in ("slack_lon", "slack_left", "slack_right")]
+        return np.asarray(stages + np.array(columns)[None, :]).ravel()
+
     def stage_slice(self, k: int) -> slice:
         """Indices of [x_k, u_k] (or x_N) in the decision vector."""
         start = k * (NX + NU)
@@ -167,6 +186,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         p[NX + 2 * n + i] for i in range(6)
     )
     limit = rows.friction_margin * friction * rows.gravity_mps2
+    path_limit = (1.0 + config.path_demand_tolerance) * limit
 
     xs = [ca.SX.sym(f"x{k}", NX) for k in range(n + 1)]
     us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
@@ -260,7 +280,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
             inf,
             f"corner{k}",
         )
-        add(path - (a_act**2 + demand**2 - limit**2), 0.0, inf, f"path{k}")
+        add(path - (a_act**2 + demand**2 - path_limit**2), 0.0, inf, f"path{k}")
         # 4. The envelope: friction circle hard, RSS and lateral rows softened.
         if config.use_envelope:
             terms = envelope_terms(
@@ -302,15 +322,42 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     cost = ca.sumsqr(residual) + ca.sum1(ca.vertcat(*linear_cost))
 
     nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
-    compiled: dict[str, Any] = {}
-    if config.jit:
-        compiled = {
-            "jit": True,
-            "compiler": "shell",
-            "jit_options": {"flags": ["-O1"], "verbose": False},
-        }
+    plugin, options = _solver_options(config, equality, stage_rows, residual, nlp)
+    solver = ca.nlpsol("case_mpc", plugin, nlp, options)
+    compiled = False
+    if config.compile_mode is not CompileMode.INTERPRETED:
+        try:
+            solver = _compiled(solver, plugin, options)
+            compiled = True
+        except CompileError as error:
+            if config.compile_mode is CompileMode.COMPILED:
+                raise
+            warnings.warn(f"MPC runs interpreted (slower): {error}", stacklevel=2)
+    return MpcProblem(
+        solver=solver,
+        lbx=np.asarray(lbx),
+        ubx=np.asarray(ubx),
+        lbg=np.asarray(lbg),
+        ubg=np.asarray(ubg),
+        layout=layout,
+        n_variables=len(lbx),
+        constraint_names=tuple(names),
+        constraint_stages=tuple(stages),
+        compiled=compiled,
+    )
+
+
+def _solver_options(
+    config: MpcConfig,
+    equality: list[bool],
+    stage_rows: list[int],
+    residual: Any,
+    nlp: dict[str, Any],
+) -> tuple[str, dict[str, Any]]:
+    """The CasADi plugin and its options for the configured solver."""
+    n = config.horizon_steps
     if config.solver is SolverKind.FATROP:
-        options: dict[str, Any] = {
+        return "fatrop", {
             "expand": True,
             "structure_detection": "auto",
             "equality": equality,
@@ -323,8 +370,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 "mu_init": config.mu_init,
             },
         }
-        solver = ca.nlpsol("case_mpc", "fatrop", nlp, {**options, **compiled})
-    elif config.solver is SolverKind.RTI:
+    if config.solver is SolverKind.RTI:
         # Real-time iteration: one SQP step per control step from the shifted previous
         # solution. The QP uses the Gauss-Newton Hessian 2 J_r^T J_r of the residuals (positive
         # semi-definite, no constraint curvature) and is solved by HPIPM's Riccati-based
@@ -335,12 +381,12 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
         gauss_newton = ca.Function(
             "gauss_newton",
-            [decision, p, objective_weight, multipliers],
+            [decision, nlp["p"], objective_weight, multipliers],
             [2.0 * objective_weight * (jacobian.T @ jacobian)],
             ["x", "p", "lam_f", "lam_g"],
             ["hess_gamma_x_x"],
         )
-        options = {
+        return "sqpmethod", {
             "hess_lag": gauss_newton,
             "expand": True,
             "qpsol": "hpipm",
@@ -366,32 +412,37 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 },
             },
         }
-        solver = ca.nlpsol("case_mpc", "sqpmethod", nlp, {**options, **compiled})
-    else:
-        options = {
-            "expand": True,
-            "print_time": False,
-            "calc_lam_p": False,
-            "ipopt": {
-                "print_level": 0,
-                "sb": "yes",
-                "max_iter": config.max_iterations,
-                "tol": config.tolerance,
-                "mu_init": config.mu_init,
-                "warm_start_init_point": "yes",
-                "warm_start_bound_push": 1e-6,
-                "warm_start_mult_bound_push": 1e-6,
-            },
-        }
-        solver = ca.nlpsol("case_mpc", "ipopt", nlp, {**options, **compiled})
-    return MpcProblem(
-        solver=solver,
-        lbx=np.asarray(lbx),
-        ubx=np.asarray(ubx),
-        lbg=np.asarray(lbg),
-        ubg=np.asarray(ubg),
-        layout=layout,
-        n_variables=len(lbx),
-        constraint_names=tuple(names),
-        constraint_stages=tuple(stages),
-    )
+    return "ipopt", {
+        "expand": True,
+        "print_time": False,
+        "calc_lam_p": False,
+        "ipopt": {
+            "print_level": 0,
+            "sb": "yes",
+            "max_iter": config.max_iterations,
+            "tol": config.tolerance,
+            "mu_init": config.mu_init,
+            "warm_start_init_point": "yes",
+            "warm_start_bound_push": 1e-6,
+            "warm_start_mult_bound_push": 1e-6,
+        },
+    }
+
+
+def _compiled(solver: ca.Function, plugin: str, options: dict[str, Any]) -> ca.Function:
+    """The same solver over its NLP functions compiled to C (cached; see vlm_case.codegen)."""
+    hessian = options.get("hess_lag")
+
+    def generate(folder: Path) -> Path:
+        generator = ca.CodeGenerator("mpc_nlp.c", {"with_header": False})
+        generator.add(solver.oracle())
+        for name in solver.get_function():  # a user Hessian is among them, under its name
+            generator.add(solver.get_function(name))
+        generator.generate(f"{folder}{os.sep}")
+        return folder / "mpc_nlp.c"
+
+    library = str(compile_cached(generate, "mpc", ("-O1",), "compiling the MPC's NLP functions"))
+    loaded = {key: value for key, value in options.items() if key != "expand"}
+    if hessian is not None:
+        loaded["hess_lag"] = ca.external(hessian.name(), library)
+    return ca.nlpsol(solver.name(), plugin, library, loaded)
