@@ -69,7 +69,7 @@ def test_non_adaptive_mpcs_do_not_slow_and_slide_out(controller: str) -> None:
 def test_following_gap_grows_as_observability_falls() -> None:
     gaps = {}
     for condition in ("L1", "L3", "L2", "L4", "L5"):
-        result = _run("case-mpc", condition, 80.0)
+        result = _run("case-mpc", condition, 90.0)
         assert result.outcome is Outcome.SUCCESS
         gaps[condition] = result.metrics.mean_gap_converged_m
     ordered = [gaps[c] for c in ("L1", "L3", "L2", "L4", "L5")]
