@@ -1,0 +1,346 @@
+"""The front camera: moderngl on a headless EGL context (Mesa llvmpipe on a CPU).
+
+:class:`Renderer` owns one OpenGL context and its render targets at one image size. Each
+:meth:`Renderer.render` builds the frame's geometry (:mod:`.scene`), draws the scene pass
+into a float target (radiance + distance) and the post pass (sky, fog, rain, exposure) into
+an 8-bit target, and reads it back as an (H, W, 3) ``uint8`` array, top row first.
+
+Shader programs are compiled per combination of the condition's features (wet, snow,
+headlights, streetlights; fog, rain) on first use and kept. Mesa's ``LP_NUM_THREADS`` is 1
+unless set: one rasteriser thread per renderer, so parallel dataset workers do not
+oversubscribe the cores.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vlm_case.sim.camera import shaders
+from vlm_case.sim.camera.appearance import Appearance
+from vlm_case.sim.camera.mount import (
+    CameraMount,
+    CameraPose,
+    camera_pose,
+    projection_matrix,
+    view_matrix,
+)
+from vlm_case.sim.camera.scene import LAMP_HEIGHT_M, LAMP_REACH_M, SceneLayout, build_scene
+from vlm_case.sim.route import Route
+from vlm_case.validation import InvalidInputError
+
+MAX_SIZE_PX = 4096
+LOW_BEAM = (math.radians(-4.0), 32.0)
+HIGH_BEAM = (math.radians(-0.8), 110.0)
+"""Headlight aim (pitch) and reach (m)."""
+
+
+class RendererUnavailableError(RuntimeError):
+    """No OpenGL context could be made (moderngl missing, or no EGL driver)."""
+
+
+def _cube() -> NDArray[np.float32]:
+    """36 vertices of a unit cube centred at the origin: corner (3), face normal (3)."""
+    faces = []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            normal = np.zeros(3)
+            normal[axis] = sign
+            u, v = [i for i in range(3) if i != axis]
+            corners = []
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, -1), (1, 1), (-1, 1)):
+                corner = np.zeros(3)
+                corner[axis] = 0.5 * sign
+                corner[u], corner[v] = 0.5 * a, 0.5 * b
+                corners.append(np.r_[corner, normal])
+            faces.extend(corners)
+    return np.asarray(faces, dtype=np.float32)
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One rendered image and where it was taken from."""
+
+    image: NDArray[np.uint8]
+    pose: CameraPose
+    mount: CameraMount
+
+
+class Renderer:
+    """A headless camera at one image size (see module docstring).
+
+    Args:
+        width_px, height_px: image size.
+        mount: the camera's mount on the ego.
+    """
+
+    def __init__(
+        self, width_px: int = 1280, height_px: int = 720, mount: CameraMount | None = None
+    ):
+        for name, value in (("width_px", width_px), ("height_px", height_px)):
+            if not isinstance(value, int) or not 16 <= value <= MAX_SIZE_PX:
+                raise InvalidInputError(
+                    f"{name}: {value!r} is not an integer in [16, {MAX_SIZE_PX}]"
+                )
+        self.width_px, self.height_px = width_px, height_px
+        self.mount = mount if mount is not None else CameraMount()
+        os.environ.setdefault("LP_NUM_THREADS", "1")
+        try:
+            import moderngl
+        except ImportError as error:
+            raise RendererUnavailableError(
+                "the camera needs moderngl: pip install 'vlm-case[render]'"
+            ) from error
+        try:
+            self._ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        except Exception as error:  # moderngl raises bare Exceptions for driver failures
+            raise RendererUnavailableError(
+                "no headless OpenGL 3.3 context could be made through EGL "
+                "(on Debian/Ubuntu: apt install libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri): "
+                f"{error}"
+            ) from error
+        self._moderngl = moderngl
+        ctx = self._ctx
+        size = (width_px, height_px)
+        self._scene_texture = ctx.texture(size, 4, dtype="f2")
+        self._scene_texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self._scene_target = ctx.framebuffer([self._scene_texture], ctx.depth_renderbuffer(size))
+        self._output_target = ctx.framebuffer([ctx.renderbuffer(size, 3)])
+        self._cube = ctx.buffer(_cube().tobytes())
+        self._corners = ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype=np.float32).tobytes())
+        self._programs: dict[tuple[str, tuple[str, ...]], Any] = {}
+
+    def close(self) -> None:
+        """Release the OpenGL context."""
+        self._ctx.release()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def _program(self, kind: str, defines: tuple[str, ...]) -> Any:
+        key = (kind, defines)
+        if key not in self._programs:
+            header = "#version 330\n" + "".join(f"#define {name}\n" for name in defines)
+            if kind == "post":
+                vertex, fragment = shaders.POST_VERTEX, shaders.POST_FRAGMENT
+            else:
+                vertex = shaders.RIBBON_VERTEX if kind == "ribbon" else shaders.BOX_VERTEX
+                fragment = shaders.SCENE_FRAGMENT
+            self._programs[key] = self._ctx.program(
+                vertex_shader=vertex, fragment_shader=header + fragment
+            )
+        return self._programs[key]
+
+    def render(
+        self,
+        route: Route,
+        s_m: float,
+        appearance: Appearance,
+        *,
+        lateral_offset_m: float = 0.0,
+        heading_error_rad: float = 0.0,
+        lead_s_m: float | None = None,
+        layout: SceneLayout | None = None,
+        seed: int = 0,
+    ) -> Frame:
+        """The camera image of the ego at lane pose (s, e_y, e_psi) on ``route``.
+
+        Args:
+            route: the road.
+            s_m: the ego's arc length (its reference point).
+            appearance: the condition's look (:func:`~.appearance.appearance_for`).
+            lateral_offset_m, heading_error_rad: the ego's lane-frame pose.
+            lead_s_m: arc length of the lead vehicle's centre, if there is one.
+            layout: lanes and roadside (default: one lane either side, no guard rails).
+            seed: places the roadside objects.
+        """
+        for name, value in (
+            ("s_m", s_m),
+            ("lateral_offset_m", lateral_offset_m),
+            ("heading_error_rad", heading_error_rad),
+        ):
+            if not math.isfinite(value):
+                raise InvalidInputError(f"{name}: must be finite, got {value}")
+        if not float(route.s_m[0]) <= s_m <= route.end_s_m:
+            raise InvalidInputError(
+                f"s_m: {s_m} is outside the route [{route.s_m[0]:.1f}, {route.end_s_m:.1f}] m"
+            )
+        layout = layout if layout is not None else SceneLayout()
+        a = appearance
+        pose = camera_pose(
+            route, s_m, lateral_offset_m, heading_error_rad, self.mount, a.jitter_rad
+        )
+        geometry = build_scene(
+            route,
+            s_m,
+            layout,
+            seed,
+            a.roadside_density,
+            a.streetlight_spacing_m,
+            lead_s_m=lead_s_m,
+            lead_rgb=a.lead_rgb,
+        )
+        defines = tuple(
+            name
+            for name, on in (
+                ("WET", a.wetness > 0.05),
+                ("SNOW", a.snow > 0.0),
+                ("HEADLIGHTS", a.headlight > 0.0),
+                ("STREETLIGHTS", a.streetlight > 0.0),
+            )
+            if on
+        )
+        view_proj = projection_matrix(self.mount, self.width_px / self.height_px) @ view_matrix(
+            pose
+        )
+        width = float(route.lane_width_at(s_m))
+        right_edge, _ = layout.road_edges_m(width)
+        right, up, forward = pose.basis()
+        aim, reach = HIGH_BEAM if a.headlight_high else LOW_BEAM
+        head_direction = np.array(
+            [
+                math.cos(pose.yaw_rad) * math.cos(aim),
+                math.sin(pose.yaw_rad) * math.cos(aim),
+                math.sin(aim),
+            ]
+        )
+        uniforms: dict[str, Any] = {
+            "u_view_proj": tuple(view_proj.T.ravel()),
+            "u_camera": tuple(pose.position),
+            "u_camera_route": (s_m + self.mount.forward_m, lateral_offset_m, pose.z_m),
+            "u_sun_direction": a.sun_direction,
+            "u_sun_rgb": a.sun_rgb,
+            "u_ambient_rgb": a.ambient_rgb,
+            "u_sky_zenith": a.sky_zenith_rgb,
+            "u_sky_horizon": a.sky_horizon_rgb,
+            "u_asphalt": a.asphalt_rgb,
+            "u_verge": a.verge_rgb,
+            "u_lane_width": width,
+            "u_edge_lines": (float(-layout.lanes_right), float(1 + layout.lanes_left)),
+            "u_seed": a.texture_seed,
+            "u_wetness": a.wetness,
+            "u_puddles": a.puddles,
+            "u_snow": a.snow,
+            "u_head_position": tuple(pose.position - np.array([0.0, 0.0, 0.9])),
+            "u_head_direction": tuple(head_direction),
+            "u_head": (a.headlight, reach),
+            "u_street": (
+                a.streetlight,
+                a.streetlight_spacing_m,
+                right_edge - 1.0 + LAMP_REACH_M,
+                LAMP_HEIGHT_M,
+            ),
+            "u_street_rgb": a.streetlight_rgb,
+            "u_tail": a.tail_lights,
+        }
+        ctx, mgl = self._ctx, self._moderngl
+        self._scene_target.use()
+        ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(mgl.DEPTH_TEST)
+        released: list[Any] = []
+        # Near occluders first, terrain last: the depth test then rejects hidden fragments early.
+        if len(geometry.boxes):
+            box_program = self._program("box", defines)
+            _set_uniforms(box_program, uniforms)
+            instances = ctx.buffer(geometry.boxes.tobytes())
+            boxes = ctx.vertex_array(
+                box_program,
+                [
+                    (self._cube, "3f 3f", "in_corner", "in_face_normal"),
+                    _layout(
+                        box_program,
+                        instances,
+                        (
+                            ("in_centre", 3),
+                            ("in_size", 3),
+                            ("in_yaw", 1),
+                            ("in_rgb", 3),
+                            ("in_glow", 1),
+                            ("in_base_route", 2),
+                        ),
+                    ),
+                ],
+            )
+            boxes.render(mgl.TRIANGLES, instances=len(geometry.boxes))
+            released += [boxes, instances]
+        ribbon_program = self._program("ribbon", defines)
+        _set_uniforms(ribbon_program, uniforms)
+        vertices = ctx.buffer(geometry.ribbon_vertices.tobytes())
+        indices = ctx.buffer(geometry.ribbon_indices.tobytes())
+        ribbon = ctx.vertex_array(
+            ribbon_program,
+            [(vertices, "3f 2f 1f", "in_position", "in_route", "in_kind")],
+            index_buffer=indices,
+            index_element_size=4,
+        )
+        ribbon.render(mgl.TRIANGLES)
+        released += [ribbon, vertices, indices]
+        ctx.disable(mgl.DEPTH_TEST)
+        post_defines = tuple(
+            name
+            for name, on in (("FOG", a.fog_extinction_per_m > 0.0), ("RAIN", a.rain > 0.0))
+            if on
+        )
+        post = self._program("post", post_defines)
+        tan_x = math.tan(math.radians(self.mount.fov_deg) / 2.0)
+        _set_uniforms(
+            post,
+            {
+                "u_size": (float(self.width_px), float(self.height_px)),
+                "u_right": tuple(right),
+                "u_up": tuple(up),
+                "u_forward": tuple(forward),
+                "u_tan_half_fov": (tan_x, tan_x * self.height_px / self.width_px),
+                "u_sky_zenith": a.sky_zenith_rgb,
+                "u_sky_horizon": a.sky_horizon_rgb,
+                "u_sun_direction": a.sun_direction,
+                "u_sun_rgb": a.sun_rgb,
+                "u_fog_rgb": a.fog_rgb,
+                "u_fog": (a.fog_extinction_per_m, a.fog_start_m),
+                "u_veil": 0.04
+                * a.headlight
+                * float(a.night)
+                * min(a.fog_extinction_per_m / 0.02, 1.0),
+                "u_rain": a.rain,
+                "u_seed": a.texture_seed,
+                "u_exposure": a.exposure,
+                "u_scene": 0,
+            },
+        )
+        self._output_target.use()
+        self._scene_texture.use(0)
+        quad = ctx.vertex_array(post, [(self._corners, "2f", "in_corner")])
+        quad.render(mgl.TRIANGLES)
+        data = self._output_target.read(components=3, alignment=1)
+        quad.release()
+        for item in released:
+            item.release()
+        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height_px, self.width_px, 3)
+        return Frame(image=np.ascontiguousarray(image[::-1]), pose=pose, mount=self.mount)
+
+
+def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) -> tuple[Any, ...]:
+    """A per-instance buffer layout that skips the attributes the compiler dropped."""
+    formats, names = [], []
+    for name, floats in attributes:
+        if name in program:
+            formats.append(f"{floats}f")
+            names.append(name)
+        else:
+            formats.append(f"{4 * floats}x")
+    return (buffer, " ".join(formats) + "/i", *names)
+
+
+def _set_uniforms(program: Any, values: dict[str, Any]) -> None:
+    """Set the uniforms a program uses (the compiler drops the others)."""
+    for name, value in values.items():
+        if name in program:
+            program[name].value = value

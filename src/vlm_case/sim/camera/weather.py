@@ -1,0 +1,192 @@
+"""Conditions as CARLA states them: weather parameters plus our snow flag and light settings.
+
+:class:`CarlaConditions` holds CARLA's ``WeatherParameters`` fields (same names and ranges),
+the snow overlay the paper adds on top of CARLA (CARLA has no snow), whether streetlights are
+on and the ego's own lights. :func:`labels_for` reads the scene-context labels a correct model
+would report for them, and :data:`SCENARIO_CONDITIONS` gives the paper's eleven evaluation
+conditions (``reference/vlm_case_scenarios``) in these terms. The preset values are CARLA
+0.9.16's own (``carla.WeatherParameters.ClearNoon`` etc., MIT licence); ``HeavyFogNoon`` is
+ours, as the paper's scenario files name a ``HeavyFog`` that CARLA does not define.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from vlm_case.context.labels import (
+    IlluminationAssistance,
+    RoadSurface,
+    SceneContext,
+    TimeOfDay,
+    Weather,
+)
+from vlm_case.validation import InvalidInputError, require_in_range
+
+FOG_EXTINCTION_MAX_PER_M = 0.06
+"""Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
+the square of fog_density / 100, so CARLA's thin night haze (60 beyond 75 m) stays clear."""
+
+DENSE_FOG_VISIBILITY_M = 150.0
+"""Below this visibility (fog_distance + 3 / sigma) the weather reads as dense fog."""
+
+RAIN_PRECIPITATION = 50.0
+WET_LEVEL = 50.0
+
+
+class VehicleLights(enum.StrEnum):
+    """The ego's headlights."""
+
+    OFF = "off"
+    LOW = "low"
+    HIGH = "high"
+
+
+@dataclass(frozen=True, slots=True)
+class CarlaConditions:
+    """CARLA's weather parameters plus the snow overlay and light settings (all validated)."""
+
+    cloudiness: float = 5.0
+    precipitation: float = 0.0
+    precipitation_deposits: float = 0.0
+    wind_intensity: float = 10.0
+    sun_azimuth_angle: float = -1.0
+    sun_altitude_angle: float = 45.0
+    fog_density: float = 2.0
+    fog_distance: float = 0.75
+    fog_falloff: float = 0.1
+    wetness: float = 0.0
+    snow: bool = False
+    streetlights: bool = False
+    vehicle_lights: VehicleLights = VehicleLights.OFF
+
+    def __post_init__(self) -> None:
+        for name in (
+            "cloudiness",
+            "precipitation",
+            "precipitation_deposits",
+            "wind_intensity",
+            "fog_density",
+            "wetness",
+        ):
+            require_in_range(name, getattr(self, name), 0.0, 100.0)
+        require_in_range("sun_altitude_angle", self.sun_altitude_angle, -90.0, 90.0)
+        require_in_range("sun_azimuth_angle", self.sun_azimuth_angle, -360.0, 360.0)
+        require_in_range("fog_distance", self.fog_distance, 0.0, 10_000.0)
+        require_in_range("fog_falloff", self.fog_falloff, 0.0, 10.0)
+        if not isinstance(self.vehicle_lights, VehicleLights):
+            raise InvalidInputError(f"vehicle_lights: expected one of {', '.join(VehicleLights)}")
+
+    @property
+    def fog_extinction_per_m(self) -> float:
+        """sigma of the fog beyond ``fog_distance`` (see FOG_EXTINCTION_MAX_PER_M)."""
+        return FOG_EXTINCTION_MAX_PER_M * (self.fog_density / 100.0) ** 2
+
+    @property
+    def visibility_m(self) -> float:
+        """Distance at which the fog leaves 5 % contrast."""
+        sigma = self.fog_extinction_per_m
+        return math.inf if sigma <= 0.0 else self.fog_distance + 3.0 / sigma
+
+    @classmethod
+    def from_mapping(cls, data: dict[str, Any]) -> CarlaConditions:
+        """Strictly from a YAML/JSON mapping (unknown keys are errors)."""
+        known = {field.name for field in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InvalidInputError(f"unknown condition keys: {', '.join(unknown)}")
+        values = dict(data)
+        if "vehicle_lights" in values:
+            try:
+                values["vehicle_lights"] = VehicleLights(values["vehicle_lights"])
+            except ValueError:
+                raise InvalidInputError(
+                    f"vehicle_lights: {values['vehicle_lights']!r} is not one of "
+                    f"{', '.join(VehicleLights)}"
+                ) from None
+        return cls(**values)
+
+
+CLEAR_NOON = CarlaConditions()
+HARD_RAIN_NOON = CarlaConditions(
+    cloudiness=100.0,
+    precipitation=100.0,
+    precipitation_deposits=90.0,
+    wind_intensity=100.0,
+    fog_density=7.0,
+)
+CLEAR_NIGHT = CarlaConditions(
+    sun_altitude_angle=-90.0, fog_density=60.0, fog_distance=75.0, fog_falloff=1.0
+)
+HARD_RAIN_NIGHT = CarlaConditions(
+    cloudiness=100.0,
+    precipitation=100.0,
+    precipitation_deposits=90.0,
+    wind_intensity=100.0,
+    sun_altitude_angle=-90.0,
+    fog_density=100.0,
+    wetness=100.0,
+)
+HEAVY_FOG_NOON = CarlaConditions(cloudiness=60.0, fog_density=100.0, fog_distance=2.0)
+
+PRESETS: dict[str, CarlaConditions] = {
+    "ClearNoon": CLEAR_NOON,
+    "HardRainNoon": HARD_RAIN_NOON,
+    "ClearNight": CLEAR_NIGHT,
+    "HardRainNight": HARD_RAIN_NIGHT,
+    "HeavyFogNoon": HEAVY_FOG_NOON,
+}
+
+_HIGH, _LOW = VehicleLights.HIGH, VehicleLights.LOW
+
+SCENARIO_CONDITIONS: dict[str, CarlaConditions] = {
+    "N1": CLEAR_NOON,
+    "N2": HARD_RAIN_NOON,
+    "N3": replace(CLEAR_NOON, snow=True),
+    "L1": CLEAR_NOON,
+    "L2": HEAVY_FOG_NOON,
+    "L3": replace(CLEAR_NIGHT, streetlights=True, vehicle_lights=_HIGH),
+    "L4": replace(CLEAR_NIGHT, vehicle_lights=_LOW),
+    "L5": CLEAR_NIGHT,
+    "C1": CLEAR_NOON,
+    "C2": replace(HARD_RAIN_NIGHT, vehicle_lights=_HIGH),
+    "C3": replace(CLEAR_NIGHT, streetlights=True, vehicle_lights=_HIGH, snow=True),
+}
+"""The paper's conditions (its scenario files: weather preset, streetlight, vehicle light,
+snow overlay) as CARLA settings."""
+
+
+def labels_for(conditions: CarlaConditions) -> SceneContext:
+    """The scene context a correct model reports for these conditions.
+
+    Surface: snow under the overlay, wet when the road's wetness or deposits reach 50, else
+    dry. Weather: heavy rain when precipitation reaches 50, else dense fog when visibility is
+    under 150 m, else clear. Time: day while the sun is above the horizon. Illumination (night
+    only; the prompt's tie-break gives ``none`` by day): strong with streetlights, partial with
+    the ego's lights alone, none in the dark.
+    """
+    c = conditions
+    if c.snow:
+        surface = RoadSurface.SNOW
+    elif max(c.wetness, c.precipitation_deposits) >= WET_LEVEL:
+        surface = RoadSurface.WET
+    else:
+        surface = RoadSurface.DRY
+    if c.precipitation >= RAIN_PRECIPITATION:
+        weather = Weather.HEAVY_RAIN
+    elif c.visibility_m < DENSE_FOG_VISIBILITY_M:
+        weather = Weather.DENSE_FOG
+    else:
+        weather = Weather.CLEAR
+    day = c.sun_altitude_angle > 0.0
+    if day:
+        light = IlluminationAssistance.NONE
+    elif c.streetlights:
+        light = IlluminationAssistance.STRONG
+    elif c.vehicle_lights is not VehicleLights.OFF:
+        light = IlluminationAssistance.PARTIAL
+    else:
+        light = IlluminationAssistance.NONE
+    return SceneContext(surface, weather, TimeOfDay.DAY if day else TimeOfDay.NIGHT, light)
