@@ -12,7 +12,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vlm_case import __version__
-from vlm_case.cli import bench_cmd, context_cmd, demo, envelope_cmd, route_cmd, run_cmd
+from vlm_case.cli import (
+    bench_cmd,
+    context_cmd,
+    demo,
+    envelope_cmd,
+    render_cmd,
+    route_cmd,
+    run_cmd,
+)
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.context.parser import ContextParseError
@@ -46,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     envelope_cmd.register(subparsers)
     run_cmd.register(subparsers)
     route_cmd.register(subparsers)
+    render_cmd.register(subparsers)
     bench_cmd.register(subparsers)
     config_parser = subparsers.add_parser("config", help="print the resolved configuration")
     add_json_flag(config_parser)

@@ -30,7 +30,13 @@ from vlm_case.sim.camera.mount import (
     projection_matrix,
     view_matrix,
 )
-from vlm_case.sim.camera.scene import LAMP_HEIGHT_M, LAMP_REACH_M, SceneLayout, build_scene
+from vlm_case.sim.camera.scene import (
+    LAMP_HEIGHT_M,
+    LAMP_REACH_M,
+    SceneGeometry,
+    SceneLayout,
+    build_scene,
+)
 from vlm_case.sim.route import Route
 from vlm_case.validation import InvalidInputError
 
@@ -97,7 +103,8 @@ class Renderer:
                 "the camera needs moderngl: pip install 'vlm-case[render]'"
             ) from error
         try:
-            self._ctx = moderngl.create_standalone_context(backend="egl", require=330)
+            options: Any = {"backend": "egl"}  # moderngl's stub types the keywords as a dict
+            self._ctx = moderngl.create_standalone_context(require=330, **options)
         except Exception as error:  # moderngl raises bare Exceptions for driver failures
             raise RendererUnavailableError(
                 "no headless OpenGL 3.3 context could be made through EGL "
@@ -203,7 +210,6 @@ class Renderer:
         )
         width = float(route.lane_width_at(s_m))
         right_edge, _ = layout.road_edges_m(width)
-        right, up, forward = pose.basis()
         aim, reach = HIGH_BEAM if a.headlight_high else LOW_BEAM
         head_direction = np.array(
             [
@@ -241,7 +247,21 @@ class Renderer:
             "u_street_rgb": a.streetlight_rgb,
             "u_tail": a.tail_lights,
         }
+        with self._ctx:  # several renderers may live in one process: make ours current
+            image = self._draw(geometry, defines, uniforms, a, pose)
+        return Frame(image=image, pose=pose, mount=self.mount)
+
+    def _draw(
+        self,
+        geometry: SceneGeometry,
+        defines: tuple[str, ...],
+        uniforms: dict[str, Any],
+        a: Appearance,
+        pose: CameraPose,
+    ) -> NDArray[np.uint8]:
+        """Both passes and the read-back (the context must be current)."""
         ctx, mgl = self._ctx, self._moderngl
+        right, up, forward = pose.basis()
         self._scene_target.use()
         ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(mgl.DEPTH_TEST)
@@ -324,7 +344,7 @@ class Renderer:
         for item in released:
             item.release()
         image = np.frombuffer(data, dtype=np.uint8).reshape(self.height_px, self.width_px, 3)
-        return Frame(image=np.ascontiguousarray(image[::-1]), pose=pose, mount=self.mount)
+        return np.ascontiguousarray(image[::-1])
 
 
 def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) -> tuple[Any, ...]:

@@ -274,7 +274,7 @@ void main() {
     vec3 through = mix(colour, behind.rgb, step(1e-4, behind.a)) * 1.15;
     colour = mix(colour, through, drop);
     // Streaks: slanted, sheared pixel columns lit for a random stretch.
-    vec2 pixel = uv * u_size;
+    vec2 pixel = uv * vec2(u_size.x / u_size.y, 1.0) * 720.0;  // 720p units: any size
     float streaks = 0.0;
     for (int layer = 0; layer < 2; layer++) {
         float scale = layer == 0 ? 1.0 : 2.3;

@@ -23,7 +23,7 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.validation import InvalidInputError, require_in_range
+from vlm_case.validation import ConfigError, require_in_range
 
 FOG_EXTINCTION_MAX_PER_M = 0.06
 """Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
@@ -77,7 +77,7 @@ class CarlaConditions:
         require_in_range("fog_distance", self.fog_distance, 0.0, 10_000.0)
         require_in_range("fog_falloff", self.fog_falloff, 0.0, 10.0)
         if not isinstance(self.vehicle_lights, VehicleLights):
-            raise InvalidInputError(f"vehicle_lights: expected one of {', '.join(VehicleLights)}")
+            raise ConfigError(f"vehicle_lights: expected one of {', '.join(VehicleLights)}")
 
     @property
     def fog_extinction_per_m(self) -> float:
@@ -96,13 +96,13 @@ class CarlaConditions:
         known = {field.name for field in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise InvalidInputError(f"unknown condition keys: {', '.join(unknown)}")
+            raise ConfigError(f"unknown condition keys: {', '.join(unknown)}")
         values = dict(data)
         if "vehicle_lights" in values:
             try:
                 values["vehicle_lights"] = VehicleLights(values["vehicle_lights"])
             except ValueError:
-                raise InvalidInputError(
+                raise ConfigError(
                     f"vehicle_lights: {values['vehicle_lights']!r} is not one of "
                     f"{', '.join(VehicleLights)}"
                 ) from None

@@ -1,0 +1,65 @@
+"""CARLA-style conditions: validation, the paper's presets and their labels."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from vlm_case.context.conditions import CONDITIONS
+from vlm_case.context.labels import (
+    IlluminationAssistance,
+    RoadSurface,
+    SceneContext,
+    TimeOfDay,
+    Weather,
+)
+from vlm_case.sim.camera.appearance import sample_conditions
+from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions, labels_for
+from vlm_case.validation import ConfigError
+
+
+@pytest.mark.parametrize("condition_id", sorted(CONDITIONS))
+def test_the_paper_conditions_carry_their_expected_labels(condition_id: str) -> None:
+    assert labels_for(SCENARIO_CONDITIONS[condition_id]) == CONDITIONS[condition_id].context
+
+
+ALL_CONTEXTS = [
+    SceneContext(*combo)
+    for combo in itertools.product(RoadSurface, Weather, TimeOfDay, IlluminationAssistance)
+    if combo[2] is TimeOfDay.NIGHT or combo[3] is IlluminationAssistance.NONE
+]
+
+
+@pytest.mark.parametrize("context", ALL_CONTEXTS, ids=str)
+def test_sampled_conditions_carry_the_context_they_were_drawn_for(context: SceneContext) -> None:
+    rng = np.random.default_rng(7)
+    draws = [sample_conditions(context, rng) for _ in range(20)]
+    assert all(labels_for(draw) == context for draw in draws)
+    # ... and they vary: a model cannot learn one look per label.
+    assert len({draw.sun_azimuth_angle for draw in draws}) == 20
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"fog_density": 120.0}, "fog_density"),
+        ({"sun_altitude_angle": -100.0}, "sun_altitude_angle"),
+        ({"wetness": float("nan")}, "wetness"),
+    ],
+)
+def test_out_of_range_parameters_are_named(changes: dict[str, float], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        CarlaConditions(**changes)  # type: ignore[arg-type]
+
+
+def test_mappings_are_read_strictly() -> None:
+    conditions = CarlaConditions.from_mapping(
+        {"precipitation": 80.0, "vehicle_lights": "high", "snow": True}
+    )
+    assert labels_for(conditions).weather is Weather.HEAVY_RAIN
+    with pytest.raises(ConfigError, match="unknown condition keys: fog"):
+        CarlaConditions.from_mapping({"fog": 1.0})
+    with pytest.raises(ConfigError, match="vehicle_lights"):
+        CarlaConditions.from_mapping({"vehicle_lights": "dazzling"})
