@@ -9,19 +9,25 @@ CPU rasteriser both sides of a branch cost.
 
 from __future__ import annotations
 
-RIBBON_VERTEX = """
-#version 330
-uniform mat4 u_view_proj;
-in vec3 in_position;
-in vec2 in_route;
-in float in_kind;
+_VARYINGS = """
 out vec3 v_world;
 out vec2 v_route;
 out vec3 v_albedo;
 out vec3 v_normal;
 flat out float v_kind;
 flat out float v_glow;
-void main() {
+"""
+"""What both vertex shaders hand the scene fragment shader."""
+
+RIBBON_VERTEX = """
+#version 330
+uniform mat4 u_view_proj;
+in vec3 in_position;
+in vec2 in_route;
+in float in_kind;
+"""
+RIBBON_VERTEX += _VARYINGS
+RIBBON_VERTEX += """void main() {
     v_world = in_position;
     v_route = in_route;
     v_kind = in_kind;
@@ -43,13 +49,9 @@ in float in_yaw;
 in vec3 in_rgb;
 in float in_glow;
 in vec2 in_base_route;
-out vec3 v_world;
-out vec2 v_route;
-out vec3 v_albedo;
-out vec3 v_normal;
-flat out float v_kind;
-flat out float v_glow;
-void main() {
+"""
+BOX_VERTEX += _VARYINGS
+BOX_VERTEX += """void main() {
     vec3 local = in_corner * in_size;
     float c = cos(in_yaw), s = sin(in_yaw);
     vec3 turned = vec3(c * local.x - s * local.y, s * local.x + c * local.y, local.z);
