@@ -136,6 +136,9 @@ class MpcController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """The initial state and the parameter vector of this step's NLP.
 
+        The parameter vector is empty when the initial state is not finite (the caller falls
+        back then).
+
         Args:
             observation: what the car measures now.
             used: the parameters this variant plans with (:meth:`theta_in_use`).
