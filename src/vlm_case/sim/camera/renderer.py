@@ -115,7 +115,8 @@ class Renderer:
         ctx = self._ctx
         size = (width_px, height_px)
         self._scene_texture = ctx.texture(size, 4, dtype="f2")
-        self._scene_texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        # Nearest: a blend of a sky texel (distance 0) and a solid one is neither.
+        self._scene_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._scene_target = ctx.framebuffer([self._scene_texture], ctx.depth_renderbuffer(size))
         self._output_target = ctx.framebuffer([ctx.renderbuffer(size, 3)])
         self._cube = ctx.buffer(_cube().tobytes())
@@ -306,7 +307,11 @@ class Renderer:
         ctx.disable(mgl.DEPTH_TEST)
         post_defines = tuple(
             name
-            for name, on in (("FOG", a.fog_extinction_per_m > 0.0), ("RAIN", a.rain > 0.0))
+            for name, on in (
+                ("FOG", a.fog_extinction_per_m > 0.0),
+                ("RAIN", a.rain > 0.0),
+                ("SUN", a.sun_direction[2] > 0.0 and max(a.sun_rgb) > 0.0),
+            )
             if on
         )
         post = self._program("post", post_defines)

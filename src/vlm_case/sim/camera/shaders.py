@@ -235,11 +235,25 @@ uniform float u_seed;
 uniform float u_exposure;
 out vec4 f_colour;
 
-float hash1(float x) { return fract(sin(x * 12.9898 + u_seed) * 43758.5453); }
+float hash1(float x) {
+    x = fract(x * 0.1031 + u_seed * 0.017);
+    x *= x + 33.33;
+    return fract(x * (x + x));
+}
 float hash2(vec2 p) {
     p = fract(p * vec2(0.1031, 0.1030) + u_seed * 0.011);
     p += dot(p, p.yx + 33.33);
     return fract((p.x + p.y) * p.x);
+}
+
+vec3 fogged(vec3 colour, float depth, vec2 uv) {
+#ifdef FOG
+    float transmission = exp(-u_fog.x * max(depth - u_fog.y, 0.0));
+    vec2 centre = uv - vec2(0.5, 0.35);
+    float veil = u_veil * exp(-dot(centre, centre) * 6.0);
+    colour = mix(u_fog_rgb + veil, colour, transmission);
+#endif
+    return colour;
 }
 
 vec3 shade(vec2 uv) {
@@ -248,17 +262,11 @@ vec3 shade(vec2 uv) {
                          + (uv.y * 2.0 - 1.0) * u_tan_half_fov.y * u_up);
     float elevation = max(ray.z, 0.0);
     vec3 sky = mix(u_sky_horizon, u_sky_zenith, sqrt(elevation));
+#ifdef SUN
     sky += u_sun_rgb * 0.6 * pow(max(dot(ray, u_sun_direction), 0.0), 400.0);
-    float is_sky = 1.0 - step(1e-4, scene.a);
-    vec3 colour = mix(scene.rgb, sky, is_sky);
-#ifdef FOG
-    float depth = mix(scene.a, 5000.0, is_sky);
-    float transmission = exp(-u_fog.x * max(depth - u_fog.y, 0.0));
-    vec2 centre = uv - vec2(0.5, 0.35);
-    float veil = u_veil * exp(-dot(centre, centre) * 6.0);
-    colour = mix(u_fog_rgb + veil, colour, transmission);
 #endif
-    return colour;
+    float is_sky = 1.0 - step(1e-4, scene.a);
+    return fogged(mix(scene.rgb, sky, is_sky), mix(scene.a, 5000.0, is_sky), uv);
 }
 
 void main() {
@@ -272,8 +280,10 @@ void main() {
     float radius = 0.12 + 0.22 * hash2(cell + 3.0);
     float drop = step(hash2(cell + 11.0), 0.35 * u_rain)
         * (1.0 - smoothstep(radius * 0.8, radius, length(inside)));
-    vec4 behind = texture(u_scene, uv - inside * 0.08);  // refracted; sky stays as it is
-    vec3 through = mix(colour, behind.rgb, step(1e-4, behind.a)) * 1.15;
+    vec2 refracted = uv - inside * 0.08;
+    vec4 behind = texture(u_scene, refracted);  // where the drop shows sky, keep the sky
+    float solid = step(1e-4, behind.a);
+    vec3 through = mix(colour, fogged(behind.rgb, behind.a, refracted), solid) * 1.15;
     colour = mix(colour, through, drop);
     // Streaks: slanted, sheared pixel columns lit for a random stretch.
     vec2 pixel = uv * vec2(u_size.x / u_size.y, 1.0) * 720.0;  // 720p units: any size
@@ -293,7 +303,7 @@ void main() {
 #endif
     colour *= u_exposure;
     colour = colour / (1.0 + colour * 0.35);           // soft shoulder
-    colour = pow(clamp(colour, 0.0, 1.0), vec3(1.0 / 2.2));
+    colour = sqrt(clamp(colour, 0.0, 1.0));                // display gamma 2
     colour += (hash2(uv * u_size) - 0.5) / 128.0;         // sensor noise
     f_colour = vec4(colour, 1.0);
 }
