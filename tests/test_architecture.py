@@ -19,6 +19,7 @@ LAYERS: dict[str, int] = {
     "control": 3,
     "sim": 3,
     "loop": 4,
+    "dataset": 4,
     "experiments": 5,
     "analysis": 6,
     "config": 7,

@@ -15,6 +15,7 @@ from vlm_case import __version__
 from vlm_case.cli import (
     bench_cmd,
     context_cmd,
+    dataset_cmd,
     demo,
     envelope_cmd,
     render_cmd,
@@ -55,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     run_cmd.register(subparsers)
     route_cmd.register(subparsers)
     render_cmd.register(subparsers)
+    dataset_cmd.register(subparsers)
     bench_cmd.register(subparsers)
     config_parser = subparsers.add_parser("config", help="print the resolved configuration")
     add_json_flag(config_parser)
