@@ -11,7 +11,7 @@ from vlm_case.context.conditions import CONDITIONS
 from vlm_case.loop.controllers import CONTROLLERS, SOLVERS, build_controller
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
-from vlm_case.validation import to_plain
+from vlm_case.validation import InvalidInputError, to_plain
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -43,6 +43,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="DIR",
         help="directory for log.parquet, summary.json, config.yaml",
     )
+    run.add_argument(
+        "--video",
+        nargs="?",
+        const="auto",
+        default=None,
+        metavar="FILE",
+        help="also write the front camera with overlays beside a bird's-eye view (.mp4 with "
+        "ffmpeg, else .gif; default DIR/video.mp4 or DIR/video.gif)",
+    )
     add_json_flag(run)
     run.set_defaults(handler=run_command)
 
@@ -67,15 +76,29 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     result = run_episode(scenario, controller, seed=args.seed, setup=setup, route=route)
     write_run(result, args.out, to_plain(config))
     summary = result.summary()
+    video = None
+    if args.video is not None:
+        from vlm_case.loop.video import find_ffmpeg, write_video
+        from vlm_case.sim.camera.renderer import RendererUnavailableError
+
+        if args.video == "auto":
+            video = args.out / ("video.mp4" if find_ffmpeg() else "video.gif")
+        else:
+            video = Path(args.video)
+        try:
+            write_video(route, result.log, summary, video, config.envelope, seed=args.seed)
+        except RendererUnavailableError as error:
+            raise InvalidInputError(f"--video: {error}") from None
     metrics = result.metrics
     text = (
         f"{summary['scenario_id']} with {summary['controller']} (seed {args.seed}): "
         f"{summary['outcome']} - {result.reason}\n"
         f"  distance {metrics.distance_m:.0f} m in {metrics.duration_s:.1f} s, mean speed "
         f"{3.6 * metrics.mean_speed_mps:.1f} km/h, min clearance {metrics.min_clearance_m:.3f} m\n"
-        f"  written to {args.out}"
+        f"  written to {args.out}" + (f" (video {video})" if video is not None else "")
     )
-    return CommandResult(text=text, data={**summary, "out": str(args.out)})
+    data = {**summary, "out": str(args.out), "video": None if video is None else str(video)}
+    return CommandResult(text=text, data=data)
 
 
 def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
