@@ -8,7 +8,7 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, load_yaml_mapping, to_plain
 
 DEFAULT_LEAD_GAP_M = 30.0
 
@@ -40,6 +40,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help=f"bumper gap to a lead vehicle (default {DEFAULT_LEAD_GAP_M:.0f} m in the L and C "
         "groups, none in N; 0 for none)",
     )
+    parser.add_argument(
+        "--conditions",
+        type=Path,
+        default=None,
+        metavar="YAML",
+        help="CARLA-style weather and lights instead of the scenario's: an optional preset "
+        "(ClearNoon, HardRainNight, ..., or a condition id) and any WeatherParameters fields, "
+        "snow, streetlights, vehicle_lights (off, low, high)",
+    )
     parser.add_argument("--size", type=image_size, default=(1280, 720), metavar="WxH")
     parser.add_argument("--seed", type=int, default=0, help="nuisance factors and roadside")
     parser.add_argument("--out", type=Path, required=True, metavar="PNG")
@@ -56,7 +65,11 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     from vlm_case.sim.camera.appearance import appearance_for
     from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
     from vlm_case.sim.camera.scene import TOWN_LAYOUTS
-    from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, labels_for
+    from vlm_case.sim.camera.weather import (
+        SCENARIO_CONDITIONS,
+        conditions_from_mapping,
+        labels_for,
+    )
     from vlm_case.sim.route import load_route
 
     condition = get_condition(args.scenario)
@@ -76,6 +89,8 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     length_m = config.vehicle.length_m
     lead_s_m = s_m + length_m + gap if gap > 0.0 else None  # centre to centre, equal lengths
     conditions = SCENARIO_CONDITIONS[condition.condition_id]
+    if args.conditions is not None:
+        conditions = conditions_from_mapping(load_yaml_mapping(args.conditions))
     appearance = appearance_for(conditions, np.random.default_rng(args.seed))
     width, height = args.size
     start = time.perf_counter()
@@ -106,6 +121,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
             "s_m": args.s_m,
             "size": [width, height],
             "labels": labels.to_json_dict(),
+            "conditions": to_plain(conditions),
             "seconds": elapsed,
         },
     )

@@ -45,6 +45,24 @@ def test_render_writes_a_png_of_the_requested_size(
         assert image.size == (160, 90)
 
 
+def test_render_takes_carla_style_conditions(
+    renderer: Renderer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    del renderer
+    conditions = tmp_path / "conditions.yaml"
+    conditions.write_text("preset: ClearNight\nstreetlights: true\nsnow: true\n")
+    out = tmp_path / "frame.png"
+    arguments = ["render", "--conditions", str(conditions), "--size", "96x54", "--out", str(out)]
+    assert main([*arguments, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["labels"]["road_surface"] == "snow"
+    assert report["labels"]["illumination_assistance"] == "strong"
+    assert report["conditions"]["sun_altitude_angle"] == -90.0
+    conditions.write_text("fog: 1\n")
+    assert main(arguments) == 2
+    assert "unknown condition keys: fog" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [

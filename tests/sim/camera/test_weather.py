@@ -16,7 +16,12 @@ from vlm_case.context.labels import (
     Weather,
 )
 from vlm_case.sim.camera.appearance import sample_conditions
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions, labels_for
+from vlm_case.sim.camera.weather import (
+    SCENARIO_CONDITIONS,
+    CarlaConditions,
+    conditions_from_mapping,
+    labels_for,
+)
 from vlm_case.validation import ConfigError
 
 
@@ -63,3 +68,18 @@ def test_mappings_are_read_strictly() -> None:
         CarlaConditions.from_mapping({"fog": 1.0})
     with pytest.raises(ConfigError, match="vehicle_lights"):
         CarlaConditions.from_mapping({"vehicle_lights": "dazzling"})
+
+
+def test_a_preset_with_overrides_reads_as_its_labels() -> None:
+    conditions = conditions_from_mapping(
+        {"preset": "HardRainNight", "snow": True, "vehicle_lights": "low"}
+    )
+    assert conditions.precipitation == 100.0  # from the preset
+    assert labels_for(conditions) == SceneContext(
+        RoadSurface.SNOW, Weather.HEAVY_RAIN, TimeOfDay.NIGHT, IlluminationAssistance.PARTIAL
+    )
+    assert conditions_from_mapping({"preset": "C3"}) == SCENARIO_CONDITIONS["C3"]
+    with pytest.raises(ConfigError, match="preset: 'Foo'"):
+        conditions_from_mapping({"preset": "Foo"})
+    with pytest.raises(ConfigError, match="wetness"):
+        conditions_from_mapping({"preset": "ClearNoon", "wetness": 300.0})

@@ -190,3 +190,18 @@ def labels_for(conditions: CarlaConditions) -> SceneContext:
     else:
         light = IlluminationAssistance.NONE
     return SceneContext(surface, weather, TimeOfDay.DAY if day else TimeOfDay.NIGHT, light)
+
+
+def conditions_from_mapping(data: dict[str, Any]) -> CarlaConditions:
+    """Conditions from a mapping: an optional ``preset`` (a name of :data:`PRESETS` or a
+    condition id of :data:`SCENARIO_CONDITIONS`) overridden by any CarlaConditions fields."""
+    values = dict(data)
+    base = CLEAR_NOON
+    if "preset" in values:
+        name = str(values.pop("preset"))
+        known = {**PRESETS, **SCENARIO_CONDITIONS}
+        if name not in known:
+            raise ConfigError(f"preset: {name!r} is not one of {', '.join(known)}")
+        base = known[name]
+    overrides = CarlaConditions.from_mapping(values)  # validates names and values
+    return replace(base, **{key: getattr(overrides, key) for key in values})
