@@ -32,7 +32,6 @@ from vlm_case.sim.camera.mount import (
 )
 from vlm_case.sim.camera.scene import (
     LAMP_HEIGHT_M,
-    LAMP_REACH_M,
     SceneGeometry,
     SceneLayout,
     build_scene,
@@ -210,7 +209,6 @@ class Renderer:
             pose
         )
         width = float(route.lane_width_at(s_m))
-        right_edge, _ = layout.road_edges_m(width)
         aim, reach = HIGH_BEAM if a.headlight_high else LOW_BEAM
         head_direction = np.array(
             [
@@ -242,7 +240,7 @@ class Renderer:
             "u_street": (
                 a.streetlight,
                 a.streetlight_spacing_m,
-                right_edge - 1.0 + LAMP_REACH_M,
+                layout.lamp_offset_m(width),
                 LAMP_HEIGHT_M,
             ),
             "u_street_rgb": a.streetlight_rgb,

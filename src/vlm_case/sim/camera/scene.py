@@ -35,6 +35,8 @@ CELL_M = 10.0
 LAMP_HEIGHT_M = 7.9
 LAMP_REACH_M = 1.8
 """A streetlight's head hangs this far from its pole, toward the road."""
+LAMP_SETBACK_M = 1.0
+"""Streetlight poles stand this far outside the road's right edge."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +74,10 @@ class SceneLayout:
         right = -(self.lanes_right + 0.5) * lane_width_m - self.shoulder_m
         left = (self.lanes_left + 0.5) * lane_width_m + self.shoulder_m
         return right, left
+
+    def lamp_offset_m(self, lane_width_m: float) -> float:
+        """Lateral offset of the streetlight heads (the shader lights the road from there)."""
+        return self.road_edges_m(lane_width_m)[0] - LAMP_SETBACK_M + LAMP_REACH_M
 
 
 TOWN_LAYOUTS: dict[str, SceneLayout] = {
@@ -208,7 +214,7 @@ def roadside_boxes(
         )
         * streetlight_spacing_m
     )
-    post = right_edge - 1.0
+    post = right_edge - LAMP_SETBACK_M
     grey = (0.3, 0.3, 0.3)
     parts.append(_boxes(route, posts, np.full_like(posts, post), 4.0, (0.22, 0.22, 8.0), grey))
     arm = np.full_like(posts, post + LAMP_REACH_M / 2)
