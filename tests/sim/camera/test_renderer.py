@@ -187,3 +187,20 @@ def test_no_egl_context_gives_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> 
     monkeypatch.setattr(moderngl, "create_standalone_context", refuse)
     with pytest.raises(RendererUnavailableError, match="libegl1"):
         Renderer(64, 36)
+
+
+def test_reused_buffers_grow_and_give_the_same_frame_as_a_fresh_renderer(
+    renderer: Renderer,
+) -> None:
+    appearance = _appearance(CLEAR_NOON, 3)
+    fine = SceneLayout(step_m=0.25)  # several times the vertices the buffers start with
+    grown = renderer.render(ROUTE, S_M, appearance, layout=fine, seed=3, lead_s_m=S_M + 20)
+    after = renderer.render(ROUTE, S_M + 50, appearance, seed=3)
+    with Renderer(320, 180) as fresh:
+        expected_grown = fresh.render(
+            ROUTE, S_M, appearance, layout=fine, seed=3, lead_s_m=S_M + 20
+        )
+    with Renderer(320, 180) as fresh:
+        expected_after = fresh.render(ROUTE, S_M + 50, appearance, seed=3)
+    for got, expected in ((grown, expected_grown), (after, expected_after)):
+        assert np.abs(got.image.astype(int) - expected.image.astype(int)).mean() < 0.5

@@ -121,6 +121,10 @@ class Renderer:
         self._cube = ctx.buffer(_cube().tobytes())
         self._corners = ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype=np.float32).tobytes())
         self._programs: dict[tuple[str, tuple[str, ...]], Any] = {}
+        # Per-frame data goes into buffers kept between frames (grown when needed), and each
+        # program's vertex arrays over them are made once.
+        self._buffers: dict[str, Any] = {}
+        self._arrays: dict[tuple[str, tuple[str, ...]], Any] = {}
 
     def close(self) -> None:
         """Release the OpenGL context."""
@@ -145,6 +149,24 @@ class Renderer:
                 vertex_shader=vertex, fragment_shader=header + fragment
             )
         return self._programs[key]
+
+    def _upload(self, name: str, data: bytes) -> Any:
+        """Write ``data`` into the named buffer, growing it if it is too small."""
+        buffer = self._buffers.get(name)
+        size = max(len(data), 16)
+        if buffer is None:
+            buffer = self._ctx.buffer(reserve=max(size, 1 << 16), dynamic=True)
+            self._buffers[name] = buffer
+        elif buffer.size < size:
+            buffer.orphan(2 * size)  # same buffer object: the vertex arrays stay valid
+        if data:
+            buffer.write(data)
+        return buffer
+
+    def _vertex_array(self, key: tuple[str, tuple[str, ...]], make: Any) -> Any:
+        if key not in self._arrays:
+            self._arrays[key] = make()
+        return self._arrays[key]
 
     def render(
         self,
@@ -264,44 +286,44 @@ class Renderer:
         self._scene_target.use()
         ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(mgl.DEPTH_TEST)
-        released: list[Any] = []
         # Near occluders first, terrain last: the depth test then rejects hidden fragments early.
+        boxes = self._upload("boxes", geometry.boxes.tobytes())
         if len(geometry.boxes):
             box_program = self._program("box", defines)
             _set_uniforms(box_program, uniforms)
-            instances = ctx.buffer(geometry.boxes.tobytes())
-            boxes = ctx.vertex_array(
-                box_program,
-                [
-                    (self._cube, "3f 3f", "in_corner", "in_face_normal"),
-                    _layout(
-                        box_program,
-                        instances,
-                        (
-                            ("in_centre", 3),
-                            ("in_size", 3),
-                            ("in_yaw", 1),
-                            ("in_rgb", 3),
-                            ("in_glow", 1),
-                            ("in_base_route", 2),
-                        ),
-                    ),
-                ],
+            attributes = (
+                ("in_centre", 3),
+                ("in_size", 3),
+                ("in_yaw", 1),
+                ("in_rgb", 3),
+                ("in_glow", 1),
+                ("in_base_route", 2),
             )
-            boxes.render(mgl.TRIANGLES, instances=len(geometry.boxes))
-            released += [boxes, instances]
+            box_array = self._vertex_array(
+                ("box", defines),
+                lambda: ctx.vertex_array(
+                    box_program,
+                    [
+                        (self._cube, "3f 3f", "in_corner", "in_face_normal"),
+                        _layout(box_program, boxes, attributes),
+                    ],
+                ),
+            )
+            box_array.render(mgl.TRIANGLES, instances=len(geometry.boxes))
         ribbon_program = self._program("ribbon", defines)
         _set_uniforms(ribbon_program, uniforms)
-        vertices = ctx.buffer(geometry.ribbon_vertices.tobytes())
-        indices = ctx.buffer(geometry.ribbon_indices.tobytes())
-        ribbon = ctx.vertex_array(
-            ribbon_program,
-            [(vertices, "3f 2f 1f", "in_position", "in_route", "in_kind")],
-            index_buffer=indices,
-            index_element_size=4,
+        vertices = self._upload("ribbon", geometry.ribbon_vertices.tobytes())
+        indices = self._upload("indices", geometry.ribbon_indices.tobytes())
+        ribbon = self._vertex_array(
+            ("ribbon", defines),
+            lambda: ctx.vertex_array(
+                ribbon_program,
+                [(vertices, "3f 2f 1f", "in_position", "in_route", "in_kind")],
+                index_buffer=indices,
+                index_element_size=4,
+            ),
         )
-        ribbon.render(mgl.TRIANGLES)
-        released += [ribbon, vertices, indices]
+        ribbon.render(mgl.TRIANGLES, vertices=len(geometry.ribbon_indices))
         ctx.disable(mgl.DEPTH_TEST)
         post_defines = tuple(
             name
@@ -340,12 +362,12 @@ class Renderer:
         )
         self._output_target.use()
         self._scene_texture.use(0)
-        quad = ctx.vertex_array(post, [(self._corners, "2f", "in_corner")])
+        quad = self._vertex_array(
+            ("post", post_defines),
+            lambda: ctx.vertex_array(post, [(self._corners, "2f", "in_corner")]),
+        )
         quad.render(mgl.TRIANGLES)
         data = self._output_target.read(components=3, alignment=1)
-        quad.release()
-        for item in released:
-            item.release()
         image = np.frombuffer(data, dtype=np.uint8).reshape(self.height_px, self.width_px, 3)
         return np.ascontiguousarray(image[::-1])
 
