@@ -162,34 +162,49 @@ def test_solver_modes_agree_on_the_converged_problem(
 
 
 @pytest.mark.parametrize(
-    ("observation", "theta"),
+    ("observation", "theta", "circle_cap", "accel_tol", "steer_tol"),
     [
-        (_observation(), DRY),
+        (_observation(), DRY, 0.0, 1e-6, 1e-6),
         (
             _observation(lead_valid=True, gap_m=45.0, lead_speed_mps=18.0),
             EnvelopeParameters(0.8, 0.5),
+            0.0,
+            1e-6,
+            1e-6,
+        ),
+        # On snow the friction circle is active. The default (cost-only Gauss-Newton) RTI
+        # iteration cycles there (~0.1 m/s^2 in the first action); with the circle's curvature
+        # in the Hessian (the rti_circle_weight_cap option) it converges.
+        (
+            _observation(speed_mps=15.0, lateral_offset_m=0.2, heading_error_rad=-0.02),
+            SNOW,
+            10.0,
+            1e-3,
+            1e-4,
         ),
     ],
-    ids=["free", "following"],
+    ids=["free", "following", "snow-offset-with-circle-curvature"],
 )
 def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
-    observation: Observation, theta: EnvelopeParameters
+    observation: Observation,
+    theta: EnvelopeParameters,
+    circle_cap: float,
+    accel_tol: float,
+    steer_tol: float,
 ) -> None:
     # The RTI mode takes one SQP step per control step; repeated on one fixed problem (no
-    # shift, same initial state) its iterates must reach the converged solution. On snow with
-    # the friction circle active the full-step Gauss-Newton iteration can instead cycle
-    # (about 0.1 m/s^2 in the first action): that mode is inexact by design, and
-    # ``vlm-case bench mpc`` reports its closed-loop deviation from IPOPT.
+    # shift, same initial state) its iterates must reach the converged solution.
     reference = make_mpc("case-mpc", MpcConfig(max_iterations=300, tolerance=1e-8))
     expected = reference.act(observation, theta)
     assert not expected.diagnostics.fallback
-    rti = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    config = MpcConfig(solver=SolverKind.RTI, rti_circle_weight_cap=circle_cap)
+    rti = make_mpc("case-mpc", config)
     x0, parameters = rti.problem_inputs(observation, rti.theta_in_use(theta))
     problem = rti._problem
     solver: Any = problem.solver
     guess = rti._initial_guess(x0)
     warm: dict[str, object] = {}
-    for _ in range(30):
+    for _ in range(60):
         result = solver(
             x0=guess,
             p=parameters,
@@ -201,8 +216,8 @@ def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
         )
         guess = np.asarray(result["x"]).ravel()
         warm = {"lam_x0": result["lam_x"], "lam_g0": result["lam_g"]}
-    assert guess[NX] == pytest.approx(expected.accel_mps2, abs=1e-6)
-    assert guess[NX + 1] == pytest.approx(expected.steer_rad, abs=1e-6)
+    assert guess[NX] == pytest.approx(expected.accel_mps2, abs=accel_tol)
+    assert guess[NX + 1] == pytest.approx(expected.steer_rad, abs=steer_tol)
 
 
 def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:

@@ -78,6 +78,15 @@ class MpcConfig:
             the applied action by less than the plant's actuator noise).
         qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
             balance, robust) for the RTI mode's QP.
+        rti_circle_weight_cap: 0 (default) keeps the RTI Hessian to the cost's Gauss-Newton
+            term. A positive value adds the friction circle's curvature in generalised
+            Gauss-Newton form, each circle row weighted by its multiplier capped at this
+            value (converged multipliers stay below 4.4e3, p99 77, on the bench replay, but
+            an inexact real-time QP returned 1e6, which made the next QP fail; caps 1e3 /
+            1e2 / 10 gave 184 / 24 / 0 fallbacks there). With it, RTI repeated on a fixed
+            snow problem converges instead of cycling, but in closed loop it drove Town03
+            N3 at 60 km/h worse (min clearance 0.27 m without the dual shift, a lane
+            departure with it, against 0.56 m without the term), so it is off by default.
         time_budget_s: a solve slower than this is reported as over budget.
         enforce_time_budget: apply the fallback instead of an over-budget solution (its plan is
             kept as the next warm start). Off by default: wall time would make a simulated run
@@ -116,6 +125,7 @@ class MpcConfig:
     max_iterations: int = 30
     qp_max_iterations: int = 15
     qp_mode: str = "speed"
+    rti_circle_weight_cap: float = 0.0
     tolerance: float = 1e-4
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
@@ -149,6 +159,7 @@ class MpcConfig:
         require_in_range("corner_share", self.corner_share, 0.0, 1.0, low_inclusive=False)
         require_non_negative("standstill_spacing_m", self.standstill_spacing_m)
         require_non_negative("time_headway_s", self.time_headway_s)
+        require_non_negative("rti_circle_weight_cap", self.rti_circle_weight_cap)
         require_in_range("path_demand_tolerance", self.path_demand_tolerance, 0.0, 1.0)
         if self.max_iterations < 1:
             raise ConfigError("max_iterations: must be >= 1")

@@ -180,6 +180,14 @@ class MpcController:
         )
         return x0, parameters
 
+    def _shifted_multipliers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The previous solution's multipliers moved one stage on, like its primal values."""
+        assert self._multipliers is not None
+        bounds, rows = self._multipliers
+        stride = NX + NU
+        shifted_bounds = np.concatenate([bounds[stride:], bounds[-stride:]])[: len(bounds)]
+        return shifted_bounds, rows[self._problem.shifted_rows]
+
     def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
         """Solve the MPC for one control step (see module docstring)."""
         start = time.perf_counter()
@@ -246,7 +254,7 @@ class MpcController:
             "ubg": problem.ubg,
         }
         if self._multipliers is not None and problem is self._problem:
-            arguments["lam_x0"], arguments["lam_g0"] = self._multipliers
+            arguments["lam_x0"], arguments["lam_g0"] = self._shifted_multipliers()
         try:
             result = problem.solver(**arguments)
             stats = problem.solver.stats()

@@ -150,6 +150,35 @@ class MpcProblem:
         columns = [CONTROL.index(name) for name in ("slack_lon", "slack_left", "slack_right")]
         return np.asarray(stages + np.array(columns)[None, :]).ravel()
 
+    @cached_property
+    def shifted_rows(self) -> np.ndarray:
+        """For each constraint row, the same row one stage later (itself at the last stage).
+
+        Shifting a solution's constraint multipliers with this index moves them with the
+        shifted primal warm start, so each stage starts from its successor's duals.
+        """
+        later: dict[tuple[str, int], int] = {}
+        bases = []
+        for index, (name, stage) in enumerate(
+            zip(self.constraint_names, self.constraint_stages, strict=True)
+        ):
+            base = (
+                name.removesuffix(str(stage))
+                if not name.startswith("dyn")
+                else name.split("_", 1)[1]
+            )
+            bases.append(base)
+            later[(base, stage)] = index
+        return np.array(
+            [
+                later.get((base, stage + 1), index)
+                for index, (base, stage) in enumerate(
+                    zip(bases, self.constraint_stages, strict=True)
+                )
+            ],
+            dtype=np.intp,
+        )
+
     def stage_slice(self, k: int) -> slice:
         """Indices of [x_k, u_k] (or x_N) in the decision vector."""
         start = k * (NX + NU)
@@ -232,6 +261,10 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     # kept so that the RTI mode can use the Gauss-Newton Hessian 2 J_r^T J_r.
     residuals: list[Any] = []
     linear_cost: list[Any] = []
+    # The friction circle is a sum of squares too: its rows and terms let the RTI Hessian
+    # carry the circle's curvature in Gauss-Newton form (see _solver_options).
+    circle_rows: list[int] = []
+    circle_terms: list[Any] = []
 
     def square(weight: float, error: Any, flag: Any = 1.0) -> None:
         residuals.append(flag * math.sqrt(weight) * error)
@@ -299,6 +332,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
                 ops=CASADI,
             )
             accel_next = a_act + config.step_s * (accel - a_act) / config.accel_lag_s
+            circle_rows.append(len(constraints))
+            circle_terms.extend([accel_next, terms.lateral_accel_mps2])
             add(accel_next**2 + terms.lateral_accel_mps2**2 - limit**2, -inf, 0.0, f"fric{k}")
             add(lead_flag * (terms.d_lon_m - s) - slack_lon, -inf, 0.0, f"rss{k}")
             add(terms.drift_left_m - terms.clearance_left_m - slack_left, -inf, 0.0, f"latL{k}")
@@ -322,7 +357,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     cost = ca.sumsqr(residual) + ca.sum1(ca.vertcat(*linear_cost))
 
     nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
-    plugin, options = _solver_options(config, equality, stage_rows, residual, nlp)
+    circle = (circle_rows, ca.vertcat(*circle_terms)) if circle_rows else None
+    plugin, options = _solver_options(config, equality, stage_rows, residual, circle, nlp)
     solver = ca.nlpsol("case_mpc", plugin, nlp, options)
     compiled = False
     if config.compile_mode is not CompileMode.INTERPRETED:
@@ -352,6 +388,7 @@ def _solver_options(
     equality: list[bool],
     stage_rows: list[int],
     residual: Any,
+    circle: tuple[list[int], Any] | None,
     nlp: dict[str, Any],
 ) -> tuple[str, dict[str, Any]]:
     """The CasADi plugin and its options for the configured solver."""
@@ -372,17 +409,26 @@ def _solver_options(
         }
     if config.solver is SolverKind.RTI:
         # Real-time iteration: one SQP step per control step from the shifted previous
-        # solution. The QP uses the Gauss-Newton Hessian 2 J_r^T J_r of the residuals (positive
-        # semi-definite, no constraint curvature) and is solved by HPIPM's Riccati-based
-        # interior point, which needs the stage structure spelled out.
+        # solution. The QP uses a Gauss-Newton Hessian (positive semi-definite): 2 J_r^T J_r
+        # of the cost residuals, optionally plus the friction circle's term below. HPIPM's
+        # Riccati-based interior point solves it; it needs the stage structure spelled out.
         decision = nlp["x"]
         jacobian = ca.jacobian(residual, decision)
         objective_weight = ca.SX.sym("lam_f")
         multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
+        hessian = 2.0 * objective_weight * (jacobian.T @ jacobian)
+        if circle is not None and config.rti_circle_weight_cap > 0.0:
+            # Generalised Gauss-Newton on the circle rows q_1^2 + q_2^2 - r^2 <= 0: each adds
+            # 2 max(lambda, 0) J_q^T J_q, positive semi-definite, so the QP stays convex.
+            rows, terms = circle
+            bounded = ca.fmin(ca.fmax(multipliers[rows], 0.0), config.rti_circle_weight_cap)
+            weights = ca.repmat(bounded.T, 2, 1).reshape((-1, 1))
+            circle_jacobian = ca.jacobian(terms, decision)
+            hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
         gauss_newton = ca.Function(
             "gauss_newton",
             [decision, nlp["p"], objective_weight, multipliers],
-            [2.0 * objective_weight * (jacobian.T @ jacobian)],
+            [hessian],
             ["x", "p", "lam_f", "lam_g"],
             ["hess_gamma_x_x"],
         )
