@@ -144,7 +144,6 @@ def _uniforms(seed: int, cells: np.ndarray, slots: int) -> np.ndarray:
 
 
 def _boxes(
-    route: Route,
     s_m: np.ndarray,
     d_m: np.ndarray,
     z_m: np.ndarray | float,
@@ -152,21 +151,27 @@ def _boxes(
     rgb: np.ndarray | tuple[float, float, float],
     glow: float = 0.0,
 ) -> np.ndarray:
-    """Boxes aligned with the road at (s, d), as rows of INSTANCE_FLOATS."""
+    """Boxes at road coordinates (s, d), as rows of INSTANCE_FLOATS (placed by _place)."""
     s_m = np.asarray(s_m, dtype=np.float64)
-    n = len(s_m)
-    x, y = route.position_at(s_m)
-    heading = route.heading_at(s_m)
-    rows = np.empty((n, INSTANCE_FLOATS))
-    rows[:, 0] = x - d_m * np.sin(heading)
-    rows[:, 1] = y + d_m * np.cos(heading)
+    rows = np.zeros((len(s_m), INSTANCE_FLOATS))
     rows[:, 2] = z_m
     rows[:, 3:6] = size
-    rows[:, 6] = heading
     rows[:, 7:10] = rgb
     rows[:, 10] = glow
     rows[:, 11] = s_m
     rows[:, 12] = d_m
+    return rows
+
+
+def _place(route: Route, parts: list[np.ndarray]) -> np.ndarray:
+    """World position and yaw of every box, aligned with the road at its (s, d)."""
+    rows = np.concatenate(parts)
+    s_m, d_m = rows[:, 11], rows[:, 12]
+    x, y = route.position_at(s_m)
+    heading = route.heading_at(s_m)
+    rows[:, 0] = x - d_m * np.sin(heading)
+    rows[:, 1] = y + d_m * np.cos(heading)
+    rows[:, 6] = heading
     return rows
 
 
@@ -193,19 +198,19 @@ def roadside_boxes(
         height = 2.0 + 2.0 * u[tree, k + 3]
         crown = 2.5 + 2.5 * u[tree, k + 4]
         trunk_size = np.c_[np.full_like(s, 0.4), np.full_like(s, 0.4), height]
-        parts.append(_boxes(route, s, d, height / 2, trunk_size, (0.12, 0.08, 0.05)))
+        parts.append(_boxes(s, d, height / 2, trunk_size, (0.12, 0.08, 0.05)))
         green = np.c_[np.full_like(s, 0.04), 0.08 + 0.08 * u[tree, k + 5], np.full_like(s, 0.03)]
         crown_size = np.c_[crown, crown, 1.2 * crown]
-        parts.append(_boxes(route, s, d, height + 0.6 * crown, crown_size, green))
+        parts.append(_boxes(s, d, height + 0.6 * crown, crown_size, green))
         pole = u[:, k + 6] < 0.12 * density
         s = base[pole] + CELL_M * u[pole, k + 7]
         d = np.full_like(s, edge + side * 2.0)
-        parts.append(_boxes(route, s, d, 2.5, (0.15, 0.15, 5.0), (0.35, 0.35, 0.33)))
+        parts.append(_boxes(s, d, 2.5, (0.15, 0.15, 5.0), (0.35, 0.35, 0.33)))
     if layout.barriers:
         centres = base + CELL_M / 2
         for edge, side in ((right_edge, -1.0), (left_edge, 1.0)):
             d = np.full_like(centres, edge + side * 0.4)
-            parts.append(_boxes(route, centres, d, 0.6, (CELL_M, 0.12, 0.35), (0.45, 0.46, 0.47)))
+            parts.append(_boxes(centres, d, 0.6, (CELL_M, 0.12, 0.35), (0.45, 0.46, 0.47)))
     # Streetlights on the right at a fixed spacing (their pools are drawn by the shader).
     posts = (
         np.arange(
@@ -216,13 +221,13 @@ def roadside_boxes(
     )
     post = right_edge - LAMP_SETBACK_M
     grey = (0.3, 0.3, 0.3)
-    parts.append(_boxes(route, posts, np.full_like(posts, post), 4.0, (0.22, 0.22, 8.0), grey))
+    parts.append(_boxes(posts, np.full_like(posts, post), 4.0, (0.22, 0.22, 8.0), grey))
     arm = np.full_like(posts, post + LAMP_REACH_M / 2)
-    parts.append(_boxes(route, posts, arm, 8.1, (0.12, LAMP_REACH_M, 0.12), grey))
+    parts.append(_boxes(posts, arm, 8.1, (0.12, LAMP_REACH_M, 0.12), grey))
     head = np.full_like(posts, post + LAMP_REACH_M)
     lamp = (0.7, 0.35, 0.18)
-    parts.append(_boxes(route, posts, head, LAMP_HEIGHT_M, lamp, (0.9, 0.9, 0.85), GLOW_LAMP))
-    return np.concatenate(parts)
+    parts.append(_boxes(posts, head, LAMP_HEIGHT_M, lamp, (0.9, 0.9, 0.85), GLOW_LAMP))
+    return _place(route, parts)
 
 
 def lead_boxes(route: Route, s_m: float, d_m: float, rgb: tuple[float, float, float]) -> np.ndarray:
@@ -230,18 +235,16 @@ def lead_boxes(route: Route, s_m: float, d_m: float, rgb: tuple[float, float, fl
     one = np.array([s_m])
     dark = (0.02, 0.02, 0.02)
     parts = [
-        _boxes(route, one, np.array([d_m]), 0.75, (4.6, 1.9, 0.85), rgb),
-        _boxes(route, one - 0.3, np.array([d_m]), 1.45, (2.5, 1.7, 0.6), (0.05, 0.06, 0.07)),
+        _boxes(one, np.array([d_m]), 0.75, (4.6, 1.9, 0.85), rgb),
+        _boxes(one - 0.3, np.array([d_m]), 1.45, (2.5, 1.7, 0.6), (0.05, 0.06, 0.07)),
     ]
     wheels_s = s_m + np.array([-1.45, -1.45, 1.45, 1.45])
     wheels_d = d_m + np.array([-0.8, 0.8, -0.8, 0.8])
-    parts.append(_boxes(route, wheels_s, wheels_d, 0.35, (0.7, 0.3, 0.7), dark))
+    parts.append(_boxes(wheels_s, wheels_d, 0.35, (0.7, 0.3, 0.7), dark))
     tails_d = d_m + np.array([-0.65, 0.65])
     red = (0.9, 0.05, 0.03)
-    parts.append(
-        _boxes(route, np.full(2, s_m - 2.31), tails_d, 0.95, (0.04, 0.35, 0.15), red, GLOW_TAIL)
-    )
-    return np.concatenate(parts)
+    parts.append(_boxes(np.full(2, s_m - 2.31), tails_d, 0.95, (0.04, 0.35, 0.15), red, GLOW_TAIL))
+    return _place(route, parts)
 
 
 def build_scene(
