@@ -387,5 +387,6 @@ def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) 
 def _set_uniforms(program: Any, values: dict[str, Any]) -> None:
     """Set the uniforms a program uses (the compiler drops the others)."""
     for name, value in values.items():
-        if name in program:
-            program[name].value = value
+        uniform = program.get(name, None)
+        if uniform is not None:
+            uniform.value = value

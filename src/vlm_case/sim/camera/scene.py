@@ -97,26 +97,25 @@ class SceneGeometry:
 
 
 def _ribbon(
-    route: Route, s: np.ndarray, d_from: float, d_to: float, z_m: float, kind: float
+    centre: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    d_from: float,
+    d_to: float,
+    z_m: float,
+    kind: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    x, y = route.position_at(s)
-    heading = route.heading_at(s)
+    """A strip between two lateral offsets; ``centre`` is (s, x, y, heading) of the samples."""
+    s, x, y, heading = centre
     nx, ny = -np.sin(heading), np.cos(heading)
     columns = []
     for d in (d_from, d_to):
-        columns.append(
-            np.stack(
-                [
-                    x + d * nx,
-                    y + d * ny,
-                    np.full_like(s, z_m),
-                    s,
-                    np.full_like(s, d),
-                    np.full_like(s, kind),
-                ],
-                axis=1,
-            )
-        )
+        column = np.empty((len(s), 6))
+        column[:, 0] = x + d * nx
+        column[:, 1] = y + d * ny
+        column[:, 2] = z_m
+        column[:, 3] = s
+        column[:, 4] = d
+        column[:, 5] = kind
+        columns.append(column)
     vertices = np.stack(columns, axis=1).reshape(-1, 6)  # row i: (inner_i, outer_i)
     n = len(s)
     i = np.arange(n - 1, dtype=np.uint32) * 2
@@ -262,12 +261,14 @@ def build_scene(
     s_to = min(camera_s_m + layout.ahead_m, route.end_s_m)
     count = max(math.ceil((s_to - s_from) / layout.step_m) + 1, 2)
     s = np.linspace(s_from, s_to, count)
+    x, y = route.position_at(s)
+    centre = (s, x, y, route.heading_at(s))
     width = float(route.lane_width_at(camera_s_m))
     right, left = layout.road_edges_m(width)
     parts = [
-        _ribbon(route, s, right, left, 0.0, ROAD),
-        _ribbon(route, s, left, left + layout.verge_m, -0.02, VERGE),
-        _ribbon(route, s, right - layout.verge_m, right, -0.02, VERGE),
+        _ribbon(centre, right, left, 0.0, ROAD),
+        _ribbon(centre, left, left + layout.verge_m, -0.02, VERGE),
+        _ribbon(centre, right - layout.verge_m, right, -0.02, VERGE),
     ]
     # The terrain: a square around the camera, below the ribbons.
     cx, cy = route.position_at(camera_s_m)
