@@ -276,9 +276,11 @@ void main() {
     // Lens droplets: a cell grid, some cells hold a drop that refracts a blurred view.
     vec2 cell_coord = uv * vec2(u_size.x / u_size.y, 1.0) * 9.0;
     vec2 cell = floor(cell_coord);
-    vec2 inside = fract(cell_coord) - 0.5 - (vec2(hash2(cell), hash2(cell + 7.0)) - 0.5) * 0.5;
-    float radius = 0.12 + 0.22 * hash2(cell + 3.0);
-    float drop = step(hash2(cell + 11.0), 0.35 * u_rain)
+    float cell_hash = hash2(cell);  // one hash per cell; the drop's numbers derive from it
+    vec2 centre_offset = vec2(fract(cell_hash * 17.17), fract(cell_hash * 31.31)) - 0.5;
+    vec2 inside = fract(cell_coord) - 0.5 - centre_offset * 0.5;
+    float radius = 0.12 + 0.22 * fract(cell_hash * 57.57);
+    float drop = step(fract(cell_hash * 91.91), 0.35 * u_rain)
         * (1.0 - smoothstep(radius * 0.8, radius, length(inside)));
     vec2 refracted = uv - inside * 0.08;
     vec4 behind = texture(u_scene, refracted);  // where the drop shows sky, keep the sky
