@@ -25,7 +25,7 @@ import numpy as np
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
-from vlm_case.control.mpc.problem import NU, NX, MpcProblem, build_problem
+from vlm_case.control.mpc.problem import NX, MpcProblem, build_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.envelope import Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
@@ -125,9 +125,7 @@ class MpcController:
                 guess[start : start + NX] = x0
             return guess
         # Shift by one stage; repeat the last stage; the first state is the measurement.
-        stride = NX + NU
-        shifted = np.concatenate([self._previous[stride:], self._previous[-(NX + NU) :]])
-        shifted = shifted[: problem.n_variables]
+        shifted = problem.shift_stages(self._previous)
         shifted[:NX] = x0
         return shifted
 
@@ -184,9 +182,7 @@ class MpcController:
         """The previous solution's multipliers moved one stage on, like its primal values."""
         assert self._multipliers is not None
         bounds, rows = self._multipliers
-        stride = NX + NU
-        shifted_bounds = np.concatenate([bounds[stride:], bounds[-stride:]])[: len(bounds)]
-        return shifted_bounds, rows[self._problem.shifted_rows]
+        return self._problem.shift_stages(bounds), rows[self._problem.shifted_rows]
 
     def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
         """Solve the MPC for one control step (see module docstring)."""

@@ -179,6 +179,14 @@ class MpcProblem:
             dtype=np.intp,
         )
 
+    def shift_stages(self, values: np.ndarray) -> np.ndarray:
+        """A per-variable vector (solution or bound multipliers) moved one stage on.
+
+        Stage k takes stage k+1's values; the last stage keeps its own (repeated).
+        """
+        stride = NX + NU
+        return np.concatenate([values[stride:], values[-stride:]])[: self.n_variables]
+
     def stage_slice(self, k: int) -> slice:
         """Indices of [x_k, u_k] (or x_N) in the decision vector."""
         start = k * (NX + NU)
