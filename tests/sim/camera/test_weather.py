@@ -22,7 +22,7 @@ from vlm_case.sim.camera.weather import (
     conditions_from_mapping,
     labels_for,
 )
-from vlm_case.validation import ConfigError
+from vlm_case.validation import ConfigError, from_mapping
 
 
 @pytest.mark.parametrize("condition_id", sorted(CONDITIONS))
@@ -60,14 +60,14 @@ def test_out_of_range_parameters_are_named(changes: dict[str, float], message: s
 
 
 def test_mappings_are_read_strictly() -> None:
-    conditions = CarlaConditions.from_mapping(
-        {"precipitation": 80.0, "vehicle_lights": "high", "snow": True}
+    conditions = from_mapping(
+        CarlaConditions, {"precipitation": 80.0, "vehicle_lights": "high", "snow": True}
     )
     assert labels_for(conditions).weather is Weather.HEAVY_RAIN
-    with pytest.raises(ConfigError, match="unknown condition keys: fog"):
-        CarlaConditions.from_mapping({"fog": 1.0})
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) fog"):
+        from_mapping(CarlaConditions, {"fog": 1.0})
     with pytest.raises(ConfigError, match="vehicle_lights"):
-        CarlaConditions.from_mapping({"vehicle_lights": "dazzling"})
+        from_mapping(CarlaConditions, {"vehicle_lights": "dazzling"})
 
 
 def test_a_preset_with_overrides_reads_as_its_labels() -> None:

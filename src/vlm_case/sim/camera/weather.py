@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 from vlm_case.context.labels import (
@@ -23,7 +23,7 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.validation import ConfigError, require_in_range
+from vlm_case.validation import ConfigError, from_mapping, require_in_range
 
 FOG_EXTINCTION_MAX_PER_M = 0.06
 """Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
@@ -89,24 +89,6 @@ class CarlaConditions:
         """Distance at which the fog leaves 5 % contrast."""
         sigma = self.fog_extinction_per_m
         return math.inf if sigma <= 0.0 else self.fog_distance + 3.0 / sigma
-
-    @classmethod
-    def from_mapping(cls, data: dict[str, Any]) -> CarlaConditions:
-        """Strictly from a YAML/JSON mapping (unknown keys are errors)."""
-        known = {field.name for field in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown condition keys: {', '.join(unknown)}")
-        values = dict(data)
-        if "vehicle_lights" in values:
-            try:
-                values["vehicle_lights"] = VehicleLights(values["vehicle_lights"])
-            except ValueError:
-                raise ConfigError(
-                    f"vehicle_lights: {values['vehicle_lights']!r} is not one of "
-                    f"{', '.join(VehicleLights)}"
-                ) from None
-        return cls(**values)
 
 
 CLEAR_NOON = CarlaConditions()
@@ -203,5 +185,5 @@ def conditions_from_mapping(data: dict[str, Any]) -> CarlaConditions:
         if name not in known:
             raise ConfigError(f"preset: {name!r} is not one of {', '.join(known)}")
         base = known[name]
-    overrides = CarlaConditions.from_mapping(values)  # validates names and values
+    overrides = from_mapping(CarlaConditions, values)  # strict: names, types and ranges
     return replace(base, **{key: getattr(overrides, key) for key in values})
