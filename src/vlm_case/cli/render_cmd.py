@@ -64,7 +64,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     from vlm_case.context.conditions import get_condition
     from vlm_case.sim.camera.appearance import appearance_for
     from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
-    from vlm_case.sim.camera.scene import TOWN_LAYOUTS
+    from vlm_case.sim.camera.scene import TOWN_LAYOUTS, lead_centre_s_m
     from vlm_case.sim.camera.weather import (
         SCENARIO_CONDITIONS,
         conditions_from_mapping,
@@ -86,8 +86,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
         gap = 0.0 if condition.condition_id.startswith("N") else DEFAULT_LEAD_GAP_M
     if gap < 0.0:
         raise InvalidInputError(f"--lead-gap-m: must be >= 0, got {gap}")
-    length_m = config.vehicle.length_m
-    lead_s_m = s_m + length_m + gap if gap > 0.0 else None  # centre to centre, equal lengths
+    lead_s_m = lead_centre_s_m(s_m, gap, config.vehicle.length_m) if gap > 0.0 else None
     conditions = SCENARIO_CONDITIONS[condition.condition_id]
     if args.conditions is not None:
         conditions = conditions_from_mapping(load_yaml_mapping(args.conditions))

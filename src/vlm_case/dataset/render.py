@@ -32,8 +32,6 @@ from vlm_case.validation import InvalidInputError, json_safe
 
 MANIFEST = "dataset.json"
 FORMAT = "vlm-case scene-context dataset"
-VEHICLE_LENGTH_M = 4.7
-"""Ego and lead length: the lead's centre sits this far plus the bumper gap ahead."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,13 +60,13 @@ def _render_frame(frame: FramePlan, directory: str) -> int:
     from PIL import Image
 
     from vlm_case.sim.camera.appearance import appearance_for
-    from vlm_case.sim.camera.scene import TOWN_LAYOUTS
+    from vlm_case.sim.camera.scene import TOWN_LAYOUTS, lead_centre_s_m
 
     route = town_route(frame.town)
     appearance = appearance_for(frame.conditions, np.random.default_rng([frame.seed, 1]))
     lead = None
     if frame.lead_gap_m is not None:
-        lead = frame.s_m + VEHICLE_LENGTH_M + frame.lead_gap_m
+        lead = lead_centre_s_m(frame.s_m, frame.lead_gap_m)
     image = _renderer.render(
         route,
         frame.s_m,

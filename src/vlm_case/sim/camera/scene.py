@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.sim.lead import LeadParameters
 from vlm_case.sim.route import Route
+from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import require_non_negative, require_positive
 
 FloatArray = NDArray[np.float32]
@@ -244,6 +246,16 @@ def lead_boxes(route: Route, s_m: float, d_m: float, rgb: tuple[float, float, fl
     red = (0.9, 0.05, 0.03)
     parts.append(_boxes(np.full(2, s_m - 2.31), tails_d, 0.95, (0.04, 0.35, 0.15), red, GLOW_TAIL))
     return _place(route, parts)
+
+
+def lead_centre_s_m(
+    ego_s_m: float,
+    gap_m: float,
+    ego_length_m: float = VehicleParameters().length_m,
+    lead_length_m: float = LeadParameters().length_m,
+) -> float:
+    """Arc length of the lead's centre for a bumper-to-bumper ``gap_m`` (as the loop counts it)."""
+    return ego_s_m + 0.5 * ego_length_m + gap_m + 0.5 * lead_length_m
 
 
 def build_scene(
