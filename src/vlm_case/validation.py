@@ -31,6 +31,10 @@ class InvalidInputError(ValueError):
     """A run-time input (a state, an action, an observation) is invalid; names the field."""
 
 
+class UnavailableError(RuntimeError):
+    """A facility the request needs is missing on this machine (e.g. an OpenGL context)."""
+
+
 def require_finite(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise :class:`ConfigError` if it is not a finite number."""
     if isinstance(value, bool) or not isinstance(value, int | float):

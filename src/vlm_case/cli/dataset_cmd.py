@@ -37,22 +37,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Render (or resume) the dataset."""
     from vlm_case.dataset.render import render_dataset
-    from vlm_case.sim.camera.renderer import RendererUnavailableError
 
     del config
     if args.n < 1:
         raise InvalidInputError(f"--n: must be >= 1, got {args.n}")
-    try:
-        summary = render_dataset(
-            args.out,
-            args.n,
-            args.size,
-            args.seed,
-            args.workers,
-            progress=None if args.quiet else sys.stderr,
-        )
-    except RendererUnavailableError as error:
-        raise InvalidInputError(str(error)) from None
+    summary = render_dataset(
+        args.out,
+        args.n,
+        args.size,
+        args.seed,
+        args.workers,
+        progress=None if args.quiet else sys.stderr,
+    )
     counts = ", ".join(f"{name} {count}" for name, count in summary.split_counts.items())
     return CommandResult(
         text=f"{args.out}: {summary.frames} frames ({summary.rendered} rendered now, "

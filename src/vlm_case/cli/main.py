@@ -25,7 +25,7 @@ from vlm_case.cli import (
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.context.parser import ContextParseError
-from vlm_case.validation import ConfigError, InvalidInputError, to_plain
+from vlm_case.validation import ConfigError, InvalidInputError, UnavailableError, to_plain
 
 EXIT_BAD_INPUT = 2
 
@@ -74,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ContextParseError as error:
         print(f"vlm-case: invalid model answer ({error.kind}): {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (ConfigError, InvalidInputError, ValueError) as error:
+    except (ConfigError, InvalidInputError, ValueError, UnavailableError) as error:
         print(f"vlm-case: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     emit(result, as_json=bool(getattr(args, "json", False)))

@@ -63,7 +63,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
 
     from vlm_case.context.conditions import get_condition
     from vlm_case.sim.camera.appearance import appearance_for
-    from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
+    from vlm_case.sim.camera.renderer import Renderer
     from vlm_case.sim.camera.scene import TOWN_LAYOUTS, lead_centre_s_m
     from vlm_case.sim.camera.weather import (
         SCENARIO_CONDITIONS,
@@ -93,19 +93,16 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     appearance = appearance_for(conditions, np.random.default_rng(args.seed))
     width, height = args.size
     start = time.perf_counter()
-    try:
-        with Renderer(width, height) as renderer:
-            frame = renderer.render(
-                route,
-                s_m,
-                appearance,
-                lateral_offset_m=args.lateral_offset_m,
-                lead_s_m=lead_s_m,
-                layout=TOWN_LAYOUTS[town],
-                seed=args.seed,
-            )
-    except RendererUnavailableError as error:
-        raise InvalidInputError(str(error)) from None
+    with Renderer(width, height) as renderer:
+        frame = renderer.render(
+            route,
+            s_m,
+            appearance,
+            lateral_offset_m=args.lateral_offset_m,
+            lead_s_m=lead_s_m,
+            layout=TOWN_LAYOUTS[town],
+            seed=args.seed,
+        )
     elapsed = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(frame.image).save(args.out)

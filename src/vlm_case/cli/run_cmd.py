@@ -11,7 +11,7 @@ from vlm_case.context.conditions import CONDITIONS
 from vlm_case.loop.controllers import CONTROLLERS, SOLVERS, build_controller
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
-from vlm_case.validation import InvalidInputError, to_plain
+from vlm_case.validation import to_plain
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -79,16 +79,12 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     video = None
     if args.video is not None:
         from vlm_case.loop.video import find_ffmpeg, write_video
-        from vlm_case.sim.camera.renderer import RendererUnavailableError
 
         if args.video == "auto":
             video = args.out / ("video.mp4" if find_ffmpeg() else "video.gif")
         else:
             video = Path(args.video)
-        try:
-            write_video(route, result.log, summary, video, config.envelope, seed=args.seed)
-        except RendererUnavailableError as error:
-            raise InvalidInputError(f"--video: {error}") from None
+        write_video(route, result.log, summary, video, config.envelope, seed=args.seed)
     metrics = result.metrics
     text = (
         f"{summary['scenario_id']} with {summary['controller']} (seed {args.seed}): "

@@ -37,7 +37,7 @@ from vlm_case.sim.camera.scene import (
     build_scene,
 )
 from vlm_case.sim.route import Route
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, UnavailableError
 
 MAX_SIZE_PX = 4096
 LOW_BEAM = (math.radians(-4.0), 32.0)
@@ -45,7 +45,7 @@ HIGH_BEAM = (math.radians(-0.8), 110.0)
 """Headlight aim (pitch) and reach (m)."""
 
 
-class RendererUnavailableError(RuntimeError):
+class RendererUnavailableError(UnavailableError):
     """No OpenGL context could be made (moderngl missing, or no EGL driver)."""
 
 
