@@ -12,7 +12,7 @@ from vlm_case.cli.main import main
 from vlm_case.dataset.plan import plan_dataset
 from vlm_case.dataset.records import load_split
 from vlm_case.dataset.render import render_dataset
-from vlm_case.sim.camera.renderer import Renderer
+from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
 from vlm_case.validation import InvalidInputError
 
 
@@ -63,3 +63,17 @@ def test_the_dataset_commands(
     assert main(["dataset", "check", str(out)]) == 2
     assert "missing" in capsys.readouterr().err
     assert main(["dataset", "render", "--n", "0", "--out", str(out)]) == 2
+
+
+def test_without_an_opengl_context_nothing_is_written(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import moderngl
+
+    def refuse(**_: object) -> None:
+        raise Exception("eglGetDisplay failed")  # what moderngl raises
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", refuse)
+    with pytest.raises(RendererUnavailableError, match="libegl1"):
+        render_dataset(tmp_path / "data", 4, (32, 18), seed=0, workers=1, progress=None)
+    assert not (tmp_path / "data").exists()

@@ -28,6 +28,7 @@ import numpy as np
 from vlm_case.dataset.grid import SPLIT_SHARES
 from vlm_case.dataset.plan import FramePlan, plan_dataset, town_route
 from vlm_case.dataset.records import record_for, write_split
+from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.validation import InvalidInputError, json_safe
 
 MANIFEST = "dataset.json"
@@ -50,8 +51,6 @@ _renderer: Any = None
 
 
 def _start_worker(width: int, height: int) -> None:
-    from vlm_case.sim.camera.renderer import Renderer
-
     global _renderer
     _renderer = Renderer(width, height)
 
@@ -155,6 +154,9 @@ def render_dataset(
         "size": [width, height],
     }
     _check_manifest(directory, manifest)
+    # A worker that cannot make an OpenGL context only breaks the pool; ask here first, so a
+    # machine without EGL gets the renderer's own message and no files are written.
+    Renderer(16, 16).close()
     (directory / "images").mkdir(parents=True, exist_ok=True)
     (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     missing = [frame for frame in frames if not (directory / frame.image_name).exists()]
