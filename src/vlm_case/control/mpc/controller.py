@@ -25,7 +25,7 @@ import numpy as np
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
-from vlm_case.control.mpc.problem import NX, MpcProblem, build_problem
+from vlm_case.control.mpc.problem import NX, MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.envelope import Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
@@ -72,12 +72,12 @@ class MpcController:
         self.config = config
         self.envelope = envelope if envelope is not None else EnvelopeConfig()
         self._rows = config.envelope_for_mpc(self.envelope)  # the envelope as the rows use it
-        self._problem: MpcProblem = build_problem(config, self.envelope)
+        self._problem: MpcProblem = shared_problem(config, self.envelope)
         # A converging solver that fails falls back first on one real-time iteration of the
         # same problem from the same warm start, and only then on the braking fallback.
         self._backup: MpcProblem | None = None
         if config.solver is not SolverKind.RTI and config.rti_backup:
-            self._backup = build_problem(replace(config, solver=SolverKind.RTI), self.envelope)
+            self._backup = shared_problem(replace(config, solver=SolverKind.RTI), self.envelope)
         self._previous: np.ndarray | None = None
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
         self._last_command = (0.0, 0.0)

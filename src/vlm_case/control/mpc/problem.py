@@ -20,6 +20,7 @@ circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import warnings
@@ -207,6 +208,17 @@ def _dynamics(x: Any, u: Any, curvature: Any, config: MpcConfig, wheelbase_m: fl
         accel,
         steer,
     )
+
+
+@functools.lru_cache(maxsize=16)
+def shared_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
+    """:func:`build_problem`, built once per process for each (config, envelope).
+
+    A sweep builds a fresh controller for every run; building and loading the compiled
+    solver each time cost ~0.3 s per problem. Solvers are called one at a time, so
+    controllers of the same configuration can share one.
+    """
+    return build_problem(config, envelope)
 
 
 def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
