@@ -26,7 +26,7 @@ def _ours(backend: CompileMode) -> float:
     periods = round(SIM_SECONDS / plant.period_s)
     start = time.perf_counter()
     for k in range(periods):
-        plant.advance(0.02 * np.sin(0.05 * k), 0.3, 0.6)
+        plant.advance(steer_rad=0.02 * np.sin(0.05 * k), accel_mps2=0.3, friction=0.6)
     return SIM_SECONDS / (time.perf_counter() - start)
 
 

@@ -18,11 +18,13 @@ LAYERS: dict[str, int] = {
     "envelope": 2,
     "control": 3,
     "sim": 3,
+    # The run's configuration tree sits with the loop that composes a run from it: it holds
+    # the sections of every lower stage, and the loop's composition reads it.
+    "config": 4,
     "loop": 4,
     "dataset": 4,
     "experiments": 5,
     "analysis": 6,
-    "config": 7,
     "cli": 8,
     "__main__": 9,
     "__init__": 9,

@@ -61,10 +61,12 @@ def test_without_a_compiler_the_mpc_runs_interpreted_or_refuses(
     monkeypatch.setattr(codegen, "find_compiler", no_compiler)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        problem = build_problem(MpcConfig(horizon_steps=5), EnvelopeConfig())
+        problem = build_problem(MpcConfig(horizon_steps=5), EnvelopeConfig(), use_envelope=True)
     assert not problem.compiled
     assert any("interpreted" in str(warning.message) for warning in caught)
     with pytest.raises(CompileError, match="no C compiler"):
         build_problem(
-            MpcConfig(horizon_steps=5, compile_mode=CompileMode.COMPILED), EnvelopeConfig()
+            MpcConfig(horizon_steps=5, compile_mode=CompileMode.COMPILED),
+            EnvelopeConfig(),
+            use_envelope=True,
         )

@@ -9,6 +9,7 @@ import yaml
 
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.envelope import EnvelopeConfig
+from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import ConfigError
 
 
@@ -84,3 +85,68 @@ def test_parameters_are_frozen() -> None:
     with pytest.raises(AttributeError):
         config.friction_margin = 1.0  # type: ignore[misc]
     assert yaml.safe_load(dump_config(VlmCaseConfig()))["envelope"]["friction_margin"] == 0.85
+
+
+def test_the_vehicle_is_defined_once_and_derived_everywhere(tmp_path: Path) -> None:
+    path = tmp_path / "van.yaml"
+    path.write_text(
+        "vehicle:\n  length_m: 5.2\n  width_m: 2.0\n  cg_to_front_axle_m: 1.5\n"
+        "  accel_time_constant_s: 0.3\n"
+    )
+    config = load_config(path)
+    wheelbase = 1.5 + 1.575
+    assert config.envelope.vehicle_length_m == 5.2
+    assert config.envelope.vehicle_width_m == 2.0
+    assert config.envelope.wheelbase_m == pytest.approx(wheelbase)
+    assert config.controller.pure_pursuit.wheelbase_m == pytest.approx(wheelbase)
+    assert config.controller.vlm_mpc.steering.wheelbase_m == pytest.approx(wheelbase)
+    assert config.controller.mpc.accel_lag_s == 0.3
+    assert config.controller.vlm_mpc.accel_lag_s == 0.3
+    # What is saved loads back to the same tree (the derived values agree with the vehicle).
+    saved = tmp_path / "saved.yaml"
+    saved.write_text(dump_config(config))
+    assert load_config(saved) == config
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "envelope:\n  vehicle_width_m: 2.2\n",
+            r"envelope\.vehicle_width_m: 2\.2 disagrees with the vehicle's width_m \(1\.9\)",
+        ),
+        (
+            "controller:\n  mpc:\n    accel_lag_s: 0.1\n",
+            r"controller\.mpc\.accel_lag_s: 0\.1 disagrees with the vehicle's",
+        ),
+        (
+            "controller:\n  mpc:\n    accel_max_mps2: 5.0\n",
+            r"controller\.mpc\.accel_max_mps2: 5\.0 exceeds the vehicle's accel_max_mps2",
+        ),
+        (
+            "vehicle:\n  steer_max_rad: 0.4\n",
+            r"controller\.mpc\.steer_max_rad: 0\.5 exceeds the vehicle's steer_max_rad",
+        ),
+        (
+            "controller:\n  pure_pursuit:\n    accel_min_mps2: -12.0\n",
+            r"controller\.pure_pursuit\.accel_min_mps2: -12\.0 brakes harder than the vehicle",
+        ),
+        ("controller:\n  name: cruise-control\n", r"controller\.name: unknown controller"),
+        ("controller:\n  mpc:\n    solver: qrqp\n", r"controller\.mpc\.solver: 'qrqp' is not"),
+        ("episode: {}\n", r"unknown key\(s\) episode"),
+    ],
+)
+def test_disagreeing_or_impossible_sections_are_rejected(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+def test_a_tree_built_in_python_derives_the_same_way() -> None:
+    config = VlmCaseConfig(vehicle=VehicleParameters(width_m=2.1))
+    assert config.envelope.vehicle_width_m == 2.1
+    with pytest.raises(ConfigError, match=r"envelope\.vehicle_width_m"):
+        VlmCaseConfig(envelope=EnvelopeConfig(vehicle_width_m=2.0))

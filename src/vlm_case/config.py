@@ -1,22 +1,55 @@
-"""The typed configuration tree of vlm-case, loaded from YAML and validated on load.
+"""The configuration tree of a vlm-case run, loaded from YAML and validated on load.
 
-One frozen dataclass per stage; a YAML file overrides any subset of the defaults and an
-unknown key anywhere is an error. Later stages (control, sim, experiments) add their
-sections here.
+One frozen dataclass per part of a run: the mapping Phi, the envelope, the vehicle, the closed
+loop and the controller. A YAML file overrides any subset of the defaults; an unknown key, a
+duplicate key or a bad value anywhere is an error naming it. The tree is what a run is
+composed from (:func:`vlm_case.loop.compose.compose_run`) and what it saves as its
+``config.yaml``, so reloading that file reproduces the run.
+
+The vehicle is defined once: the envelope's wheelbase, length and width, the MPC's and
+VLM-MPC's actuator lag and the trackers' wheelbase are derived from the ``vehicle`` section
+(:data:`DERIVED`). A derived field left at its default takes the vehicle's value; one set to
+anything else is an error, as is a controller limit beyond what the vehicle can do.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from vlm_case.context.mapping import MappingConfig
+from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.pure_pursuit import PurePursuitParameters
+from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 from vlm_case.envelope.params import EnvelopeConfig
-from vlm_case.loop.settings import EpisodeConfig
+from vlm_case.loop.controllers import ControllerConfig
+from vlm_case.loop.settings import LoopConfig
 from vlm_case.sim.vehicle_params import VehicleParameters
-from vlm_case.validation import from_mapping, load_yaml_mapping, to_plain
+from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, to_plain
+
+VehicleValue = Callable[[VehicleParameters], float]
+
+DERIVED: tuple[tuple[str, str, str, VehicleValue], ...] = (
+    ("envelope", "wheelbase_m", "cg_to_front_axle_m + cg_to_rear_axle_m", lambda v: v.wheelbase_m),
+    ("envelope", "vehicle_length_m", "length_m", lambda v: v.length_m),
+    ("envelope", "vehicle_width_m", "width_m", lambda v: v.width_m),
+    ("controller.mpc", "accel_lag_s", "accel_time_constant_s", lambda v: v.accel_time_constant_s),
+    (
+        "controller.vlm_mpc",
+        "accel_lag_s",
+        "accel_time_constant_s",
+        lambda v: v.accel_time_constant_s,
+    ),
+    ("controller.pure_pursuit", "wheelbase_m", "wheelbase_m", lambda v: v.wheelbase_m),
+    ("controller.vlm_mpc.steering", "wheelbase_m", "wheelbase_m", lambda v: v.wheelbase_m),
+)
+"""(section, field, vehicle quantity, its value): fields that copy the vehicle."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,23 +58,98 @@ class VlmCaseConfig:
 
     Attributes:
         mapping: the context-to-parameter tables of Phi (SPEC §2).
-        envelope: the safety-envelope parameters (SPEC §3).
-        vehicle: the ego plant (SPEC §5).
-        episode: the closed-loop settings (SPEC §5).
+        envelope: the safety-envelope parameters (SPEC §3); its vehicle geometry is derived.
+        vehicle: the ego plant (SPEC §5), the one definition of the vehicle.
+        loop: the closed-loop settings (SPEC §5).
+        controller: which controller drives and every controller's settings (SPEC §4).
     """
 
     mapping: MappingConfig = field(default_factory=MappingConfig)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
-    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        sections: dict[str, Any] = {"envelope": self.envelope, "controller": self.controller}
+        for section, name, quantity, value in DERIVED:
+            head, *below = section.split(".")
+            wanted = value(self.vehicle)
+            sections[head] = _derive(sections[head], below, (section, name, quantity), wanted)
+        for head, part in sections.items():
+            object.__setattr__(self, head, part)
+        _check_limits(self)
+
+
+def _derive(part: Any, below: list[str], where: tuple[str, str, str], wanted: float) -> Any:
+    """``part`` with the field ``where`` names set to the vehicle's value.
+
+    Args:
+        part: a section of the tree.
+        below: the path from ``part`` down to the section that holds the field.
+        where: (section, field, vehicle quantity), for the message.
+        wanted: the vehicle's value.
+
+    Raises:
+        ConfigError: the field holds neither its default nor the vehicle's value.
+    """
+    section, name, quantity = where
+    if below:
+        inner = getattr(part, below[0])
+        return replace(part, **{below[0]: _derive(inner, below[1:], where, wanted)})
+    current = getattr(part, name)
+    if math.isclose(current, wanted, rel_tol=1e-12, abs_tol=1e-12):
+        return replace(part, **{name: wanted})
+    default = {f.name: f.default for f in dataclasses.fields(part)}[name]
+    if current != default:
+        raise ConfigError(
+            f"{section}.{name}: {current!r} disagrees with the vehicle's {quantity} "
+            f"({wanted!r}); it is derived from the vehicle section, set that instead"
+        )
+    return replace(part, **{name: wanted})
+
+
+def _check_limits(config: VlmCaseConfig) -> None:
+    """Controllers may ask less of the vehicle than it can do, never more."""
+    vehicle = config.vehicle
+    limits: dict[str, MpcConfig | PurePursuitParameters | VlmMpcConfig] = {
+        "controller.mpc": config.controller.mpc,
+        "controller.pure_pursuit": config.controller.pure_pursuit,
+        "controller.vlm_mpc": config.controller.vlm_mpc,
+    }
+    for section, part in limits.items():
+        if part.accel_max_mps2 > vehicle.accel_max_mps2:
+            raise ConfigError(
+                f"{section}.accel_max_mps2: {part.accel_max_mps2} exceeds the vehicle's "
+                f"accel_max_mps2 ({vehicle.accel_max_mps2})"
+            )
+        if -part.accel_min_mps2 > vehicle.brake_max_mps2:
+            raise ConfigError(
+                f"{section}.accel_min_mps2: {part.accel_min_mps2} brakes harder than the "
+                f"vehicle's brake_max_mps2 ({vehicle.brake_max_mps2})"
+            )
+    for section, steer_max in (
+        ("controller.mpc", config.controller.mpc.steer_max_rad),
+        ("controller.pure_pursuit", config.controller.pure_pursuit.steer_max_rad),
+    ):
+        if steer_max > vehicle.steer_max_rad:
+            raise ConfigError(
+                f"{section}.steer_max_rad: {steer_max} exceeds the vehicle's steer_max_rad "
+                f"({vehicle.steer_max_rad})"
+            )
+    if config.envelope.max_brake_mps2 > vehicle.brake_max_mps2:
+        raise ConfigError(
+            f"envelope.max_brake_mps2: {config.envelope.max_brake_mps2} exceeds the vehicle's "
+            f"brake_max_mps2 ({vehicle.brake_max_mps2})"
+        )
 
 
 def load_config(path: Path | None = None) -> VlmCaseConfig:
     """Load a configuration file over the defaults (the defaults alone when ``path`` is None).
 
     Raises:
-        ConfigError: the file cannot be read, is not YAML, or holds an unknown key or a bad
-            value (the message names it).
+        ConfigError: the file cannot be read, is not YAML, or holds an unknown or duplicate
+            key or a bad value (the message names it).
     """
     if path is None:
         return VlmCaseConfig()

@@ -9,7 +9,9 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from vlm_case.cli.main import main
@@ -360,3 +362,124 @@ def test_route_command_rejects_malformed_lanes(capsys: pytest.CaptureFixture[str
     with pytest.raises(SystemExit):
         _run(capsys, "route --xodr x.xodr --lanes 76-3 --length-m 10 --out x.csv")
     assert "ROAD:LANE" in capsys.readouterr().err
+
+
+def _stored(directory: Path) -> tuple[dict[str, Any], dict[str, Any], Any]:
+    from vlm_case.loop.storage import read_run
+
+    run = read_run(directory)
+    return run.summary, run.config, run.log
+
+
+def test_an_envelope_override_reaches_the_mpc_and_reloads_bit_for_bit(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A larger standstill gap d_stop is an envelope parameter: the MPC's RSS rows must use
+    # it, so behind the lead that stops on snow the car stops further back.
+    override = tmp_path / "wide.yaml"
+    override.write_text("envelope:\n  standstill_gap_m: 8.0\n")
+    argv = "run --town town03 --scenario C3 --speed-kph 40 --controller case-mpc --seed 2"
+    runs = {}
+    for name, prefix in (
+        ("default", []),
+        ("wide", ["--config", str(override)]),
+        ("again", ["--config", str(tmp_path / "wide" / "config.yaml")]),
+    ):
+        command = [*prefix, *shlex.split(argv), "--out", str(tmp_path / name)]
+        code, _, err = _run(capsys, command)
+        assert code == 0, err
+        runs[name] = _stored(tmp_path / name)
+    default, wide, again = runs["default"], runs["wide"], runs["again"]
+    assert default[0]["outcome"] == wide[0]["outcome"] == "success"
+    assert wide[1]["envelope"]["standstill_gap_m"] == 8.0
+    assert wide[1]["controller"]["name"] == "case-mpc"
+    assert wide[0]["solver"] == wide[1]["controller"]["mpc"]["solver"] == "fatrop"
+    assert wide[2]["gap_m"][-1] >= 8.0
+    assert wide[2]["gap_m"][-1] > default[2]["gap_m"][-1] + 2.0
+    # Reloading the saved configuration reproduces the run bit for bit.
+    assert (tmp_path / "again" / "config.yaml").read_bytes() == (
+        tmp_path / "wide" / "config.yaml"
+    ).read_bytes()
+    for column, values in wide[2].items():
+        if column != "solve_time_s":  # wall time, the one thing that may differ
+            np.testing.assert_array_equal(values, again[2][column], err_msg=column)
+
+
+def test_run_records_the_solver_and_refuses_one_for_pure_pursuit(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    code, _, err = _run(
+        capsys,
+        f"run --town town03 --scenario N1 --speed-kph 40 --solver rti --out {tmp_path / 'x'}",
+    )
+    assert code == 2
+    assert "--solver: pure-pursuit has no solver to choose" in err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    ("where", "fragment"),
+    [
+        ("afile", "exists and is not a folder"),
+        ("afile/run", "a parent is a file"),
+        ("existing", "already exists (pass --overwrite"),
+        ("/proc/vlm-case-test/run", "cannot create it"),  # absolute: not under tmp_path
+    ],
+)
+def test_run_checks_its_output_folder_before_simulating(
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    where: str,
+    fragment: str,
+) -> None:
+    (tmp_path / "afile").write_text("not a folder")
+    (tmp_path / "existing").mkdir()
+    (tmp_path / "existing" / "notes.txt").write_text("keep me")
+
+    def never(*_: object, **__: object) -> object:
+        raise AssertionError("the simulation must not start")
+
+    monkeypatch.setattr("vlm_case.loop.compose.compose_run", never)
+    code, _, err = _run(
+        capsys,
+        [
+            "run",
+            "--town",
+            "town03",
+            "--scenario",
+            "N1",
+            "--speed-kph",
+            "40",
+            "--out",
+            str(tmp_path / where),
+        ],
+    )
+    assert code == 2
+    assert fragment in err
+    assert len(err.strip().splitlines()) == 1
+    assert (tmp_path / "existing" / "notes.txt").read_text() == "keep me"
+
+
+def test_plot_refuses_a_folder_that_mixes_two_runs(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    base = "run --town town03 --scenario N1 --speed-kph 40 --out"
+    for name in ("one", "two"):
+        assert _run(capsys, f"{base} {tmp_path / name}")[0] == 0
+    (tmp_path / "one" / "log.parquet").write_bytes((tmp_path / "two" / "log.parquet").read_bytes())
+    code, _, err = _run(capsys, ["plot", str(tmp_path / "one")])
+    assert code == 2
+    assert "belongs to another run" in err
+    code, _, err = _run(capsys, f"{base} {tmp_path / 'two'} --overwrite")
+    assert code == 0, err
+
+
+def test_duplicate_keys_in_a_config_file_exit_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "twice.yaml"
+    path.write_text("envelope:\n  friction_margin: 0.9\n  friction_margin: 1.0\n")
+    code, _, err = _run(capsys, ["--config", str(path), "config"])
+    assert code == 2
+    assert "duplicate key 'friction_margin' (line 3)" in err

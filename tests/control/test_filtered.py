@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from vlm_case.control.filtered import SafetyFilteredController
 from vlm_case.control.pure_pursuit import PurePursuitController
-from vlm_case.loop.episode import run_episode
+from vlm_case.loop.compose import run_episode
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario

@@ -12,7 +12,8 @@ import pytest
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
-from vlm_case.control.mpc.problem import NX
+from vlm_case.control.mpc.controller import MpcController
+from vlm_case.control.mpc.layout import NX
 from vlm_case.control.mpc.variants import VARIANTS, make_mpc
 
 PREVIEW = np.arange(0.0, 151.0, 5.0)
@@ -80,7 +81,7 @@ def test_variants_plan_with_their_own_theta() -> None:
     assert visibility_only.theta_in_use(SNOW).friction_coeff == 0.8
     assert visibility_only.theta_in_use(SNOW).observability == pytest.approx(5 / 6)
     base = make_mpc("base-mpc")
-    assert not base.config.use_envelope
+    assert not base.flags.use_envelope
     assert not any(
         name.startswith(("rss", "fric", "lat")) for name in base._problem.constraint_names
     )
@@ -102,22 +103,39 @@ def test_nan_observation_gives_the_fallback_never_nan(case_mpc) -> None:  # type
     assert math.isfinite(output.steer_rad)
 
 
-def test_solver_crash_gives_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
-    controller = make_mpc("case-mpc")
+class _Broken:
+    """A solver that raises, as CasADi does on an internal error."""
 
-    class Broken:
-        def __call__(self, **_: object) -> object:
-            raise RuntimeError("boom")
+    def __call__(self, **_: object) -> object:
+        raise RuntimeError("boom")
 
-        def stats(self) -> dict[str, object]:
-            return {}
+    def stats(self) -> dict[str, object]:
+        return {}
 
-    broken = dataclasses.replace(controller._problem, solver=Broken())  # type: ignore[arg-type]
+
+def _with_broken_solver(
+    controller: MpcController, monkeypatch: pytest.MonkeyPatch
+) -> MpcController:
+    broken = dataclasses.replace(controller._problem, solver=_Broken())  # type: ignore[arg-type]
     monkeypatch.setattr(controller, "_problem", broken)
+    return controller
+
+
+def test_solver_crash_gives_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    controller = _with_broken_solver(make_mpc("case-mpc", MpcConfig(rti_backup=False)), monkeypatch)
     output = controller.act(_observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0), DRY)
     assert output.diagnostics.fallback
     assert "solver error: boom" in output.diagnostics.reason
     assert output.accel_mps2 < 0.0  # the fallback brakes
+
+
+def test_solver_crash_is_answered_by_the_rti_backup_first(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    controller = _with_broken_solver(make_mpc("case-mpc"), monkeypatch)
+    output = controller.act(_observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0), DRY)
+    assert not output.diagnostics.fallback
+    assert output.diagnostics.status.startswith("rti backup")
 
 
 def test_already_inside_the_safe_gap_brakes_and_reports(case_mpc) -> None:  # type: ignore[no-untyped-def]
@@ -223,7 +241,7 @@ def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
 def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:
     from vlm_case.context.conditions import get_condition
     from vlm_case.control.base import ContextAware
-    from vlm_case.control.vlm_mpc import VlmMpcController
+    from vlm_case.control.vlm_mpc.controller import VlmMpcController
     from vlm_case.sim.route import load_route
 
     controller = VlmMpcController(load_route("town04"))

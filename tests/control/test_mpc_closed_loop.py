@@ -13,28 +13,33 @@ import dataclasses
 import numpy as np
 import pytest
 
+from vlm_case.config import VlmCaseConfig
 from vlm_case.control.mpc.variants import make_mpc
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
-from vlm_case.loop.episode import EpisodeResult, LoopSetup, run_episode
+from vlm_case.loop.compose import run_episode
+from vlm_case.loop.controllers import ControllerConfig
 from vlm_case.loop.outcome import Outcome
-from vlm_case.loop.settings import EpisodeConfig
+from vlm_case.loop.result import EpisodeResult
+from vlm_case.loop.settings import LoopConfig
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 
 TOWN04 = load_route("town04")
 FIRST_ARC_M = (63.7, 370.6)
-NOISELESS = LoopSetup(
-    config=EpisodeConfig(
-        gap_noise_m=0.0, offset_noise_m=0.0, heading_noise_rad=0.0, speed_noise_mps=0.0
-    )
+NOISELESS = LoopConfig(
+    gap_noise_m=0.0, offset_noise_m=0.0, heading_noise_rad=0.0, speed_noise_mps=0.0
 )
 
 
 def _run(
-    controller: str, condition: str, speed_kph: float, setup: LoopSetup | None = None
+    controller: str, condition: str, speed_kph: float, loop: LoopConfig | None = None
 ) -> EpisodeResult:
     scenario = make_scenario("town04", condition, speed_kph)
-    return run_episode(scenario, make_mpc(controller), route=TOWN04, setup=setup)
+    config = VlmCaseConfig(
+        loop=loop if loop is not None else LoopConfig(),
+        controller=ControllerConfig(name=controller),
+    )
+    return run_episode(scenario, config=config, route=TOWN04)
 
 
 def _speeds_on_first_arc_kph(result: EpisodeResult) -> np.ndarray:
@@ -132,8 +137,10 @@ def test_rti_mode_drives_the_snowy_town03_route_in_lane() -> None:
     from vlm_case.control.mpc.config import MpcConfig, SolverKind
 
     route = load_route("town03")
-    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
-    result = run_episode(make_scenario("town03", "N3", 60.0), controller, route=route)
+    config = VlmCaseConfig(
+        controller=ControllerConfig(name="case-mpc", mpc=MpcConfig(solver=SolverKind.RTI))
+    )
+    result = run_episode(make_scenario("town03", "N3", 60.0), config=config, route=route)
     assert result.outcome is Outcome.SUCCESS
     assert result.metrics.min_footprint_clearance_m > 0.0
     assert np.all(result.log["iterations"][result.log["fallback"] == 0] == 1)  # one SQP step

@@ -5,16 +5,28 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
-from vlm_case.control.pure_pursuit import PurePursuitController
-from vlm_case.loop.episode import run_episode
+from vlm_case.config import VlmCaseConfig, load_config
+from vlm_case.loop.compose import run_episode
+from vlm_case.loop.log_schema import COLUMN_KINDS, LOG_COLUMNS, LOG_SCHEMA_VERSION, ColumnKind
 from vlm_case.loop.metrics import time_to_collision_s
 from vlm_case.loop.outcome import Outcome, StepFacts, classify_step
-from vlm_case.loop.storage import RunFileError, read_run, write_run
+from vlm_case.loop.result import EpisodeResult
+from vlm_case.loop.storage import (
+    RunFileError,
+    read_run,
+    run_directory,
+    write_run,
+    write_run_files,
+)
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 
@@ -59,20 +71,124 @@ def test_ttc_counts_only_closing() -> None:
 
 
 @pytest.fixture(scope="module")
-def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def result() -> EpisodeResult:
     route = load_route("town03")
-    result = run_episode(
-        make_scenario("town03", "C2", 40.0), PurePursuitController(route), route=route
-    )
-    return write_run(result, tmp_path_factory.mktemp("run"), {"note": "test"})
+    return run_episode(make_scenario("town03", "C2", 40.0), route=route)
 
 
-def test_run_files_round_trip(stored: Path) -> None:
+@pytest.fixture
+def stored(result: EpisodeResult, tmp_path: Path) -> Path:
+    return write_run(result, tmp_path / "run")
+
+
+def test_run_files_round_trip(stored: Path, result: EpisodeResult) -> None:
     run = read_run(stored)
-    assert run.summary["outcome"] in {str(o) for o in Outcome}
-    assert run.config == {"note": "test"}
-    assert len(run.log["time_s"]) > 10
-    assert not list(stored.glob(".*partial"))
+    assert run.summary["outcome"] == str(result.outcome)
+    assert run.summary["log_schema_version"] == LOG_SCHEMA_VERSION
+    assert load_config_text(stored) == result.config
+    for name in LOG_COLUMNS:
+        assert run.log[name].dtype == result.log[name].dtype, name
+        if COLUMN_KINDS[name] is ColumnKind.FLOAT:
+            np.testing.assert_array_equal(run.log[name], result.log[name])
+        else:
+            assert list(run.log[name]) == list(result.log[name])
+    assert sorted(p.name for p in stored.parent.iterdir()) == ["run"]  # no staging left
+
+
+def load_config_text(directory: Path) -> VlmCaseConfig:
+    return load_config(directory / "config.yaml")
+
+
+def test_an_existing_folder_is_refused_unless_overwritten(
+    stored: Path, result: EpisodeResult
+) -> None:
+    first = read_run(stored).summary["run_id"]
+    with pytest.raises(RunFileError, match="already exists"):
+        write_run(result, stored)
+    (stored / "run.png").write_bytes(b"a stale figure")
+    write_run(result, stored, overwrite=True)
+    assert read_run(stored).summary["run_id"] != first
+    assert not (stored / "run.png").exists()  # the whole folder was replaced
+
+
+def test_only_run_folders_are_replaced(result: EpisodeResult, tmp_path: Path) -> None:
+    precious = tmp_path / "home"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("years of work")
+    with pytest.raises(RunFileError, match="not a vlm-case run folder"):
+        write_run(result, precious, overwrite=True)
+    assert (precious / "thesis.tex").read_text() == "years of work"
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    with pytest.raises(RunFileError, match="not a folder"):
+        write_run(result, a_file)
+    with pytest.raises(RunFileError, match="a parent is a file"):
+        write_run(result, a_file / "run")
+
+
+def test_a_failed_write_leaves_the_old_run_whole(stored: Path, result: EpisodeResult) -> None:
+    before = read_run(stored).summary["run_id"]
+
+    def write_then_crash() -> None:
+        with run_directory(stored, overwrite=True) as staging:
+            write_run_files(result, staging)
+            raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError, match="killed"):
+        write_then_crash()
+    assert read_run(stored).summary["run_id"] == before
+    assert sorted(p.name for p in stored.parent.iterdir()) == ["run"]
+
+
+def test_a_folder_that_mixes_two_runs_is_refused(stored: Path, result: EpisodeResult) -> None:
+    other = write_run(result, stored.parent / "other")
+    original_log = (stored / "log.parquet").read_bytes()
+    (stored / "log.parquet").write_bytes((other / "log.parquet").read_bytes())
+    with pytest.raises(RunFileError, match="belongs to another run"):
+        read_run(stored)  # another run's log beside this run's summary
+    (stored / "log.parquet").write_bytes(original_log)
+    (stored / "summary.json").write_bytes((other / "summary.json").read_bytes())
+    with pytest.raises(RunFileError, match="belongs to another run"):
+        read_run(stored)  # another run's summary beside this run's log
+
+
+def test_a_killed_overwrite_leaves_the_old_run(stored: Path) -> None:
+    before = read_run(stored).summary["run_id"]
+    code = (
+        "import sys, time\n"
+        "from pathlib import Path\n"
+        "from vlm_case.loop.compose import run_episode\n"
+        "from vlm_case.loop.storage import run_directory, write_run_files\n"
+        "from vlm_case.sim.scenario import make_scenario\n"
+        "result = run_episode(make_scenario('town03', 'N1', 40.0))\n"
+        "with run_directory(Path(sys.argv[1]), overwrite=True) as staging:\n"
+        "    write_run_files(result, staging)\n"
+        "    print('written', flush=True)\n"
+        "    time.sleep(60)\n"
+    )
+    with subprocess.Popen(
+        [sys.executable, "-c", code, str(stored)], stdout=subprocess.PIPE, text=True
+    ) as child:
+        assert child.stdout is not None
+        assert child.stdout.readline().strip() == "written"
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=30)
+    assert read_run(stored).summary["run_id"] == before  # the old run, whole
+    leftovers = [p.name for p in stored.parent.iterdir() if p.name != "run"]
+    assert leftovers
+    assert all(".staging-" in name for name in leftovers)
+    with run_directory(stored, overwrite=True):
+        pass  # the next writer clears what the killed one left
+    assert [p.name for p in stored.parent.iterdir()] == ["run"]
+
+
+def test_logs_of_another_schema_version_are_refused(stored: Path) -> None:
+    table = pq.read_table(stored / "log.parquet")
+    metadata = dict(table.schema.metadata)
+    metadata[b"vlm_case.log_schema_version"] = b"1"
+    pq.write_table(table.replace_schema_metadata(metadata), stored / "log.parquet")
+    with pytest.raises(RunFileError, match="log schema version 1"):
+        read_run(stored)
 
 
 def test_corrupt_run_files_are_reported(stored: Path, tmp_path: Path) -> None:
@@ -80,11 +196,13 @@ def test_corrupt_run_files_are_reported(stored: Path, tmp_path: Path) -> None:
         read_run(tmp_path)
     broken = tmp_path / "broken"
     broken.mkdir()
+    for name in ("summary.json", "config.yaml"):
+        (broken / name).write_bytes((stored / name).read_bytes())
     (broken / "log.parquet").write_bytes((stored / "log.parquet").read_bytes()[:100])
     good = json.loads((stored / "summary.json").read_text())
-    (broken / "summary.json").write_text(json.dumps(good))
     with pytest.raises(RunFileError, match="not a Parquet file"):
         read_run(broken)
+    (broken / "log.parquet").write_bytes((stored / "log.parquet").read_bytes())
     (broken / "summary.json").write_text(json.dumps({"outcome": "success"}))
     with pytest.raises(RunFileError, match="missing scenario_id"):
         read_run(broken)
@@ -93,4 +211,8 @@ def test_corrupt_run_files_are_reported(stored: Path, tmp_path: Path) -> None:
         read_run(broken)
     (broken / "summary.json").write_text("{not json")
     with pytest.raises(RunFileError, match="not valid JSON"):
+        read_run(broken)
+    (broken / "summary.json").write_text(json.dumps(good))
+    (broken / "config.yaml").write_text("envelope: {}\n")
+    with pytest.raises(RunFileError, match="is not the configuration of this run"):
         read_run(broken)

@@ -9,9 +9,7 @@ import pytest
 from PIL import Image
 
 from vlm_case.envelope.params import EnvelopeConfig
-from vlm_case.loop.controllers import build_controller
-from vlm_case.loop.episode import run_episode
-from vlm_case.loop.settings import EpisodeConfig
+from vlm_case.loop.compose import run_episode
 from vlm_case.loop.video import envelope_margins, find_ffmpeg, write_video
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
@@ -24,9 +22,7 @@ ROUTE = load_route("town03")
 @pytest.fixture(scope="module")
 def short_run() -> tuple[dict[str, np.ndarray], dict[str, object]]:
     scenario = make_scenario("town03", "C2", 40.0)
-    result = run_episode(
-        scenario, build_controller("pure-pursuit", ROUTE, EpisodeConfig()), route=ROUTE
-    )
+    result = run_episode(scenario, route=ROUTE)
     log = {name: values[:60] for name, values in result.log.items()}  # 3 s
     return log, result.summary()
 

@@ -73,7 +73,7 @@ def _ours(speed_mps: float, steer_cmd: float, accel_cmd: float, friction: float)
     plant.reset(initial_state(OURS, x_m=0.0, y_m=0.0, yaw_rad=0.0, speed_mps=speed_mps))
     states = [plant.state_vector]
     for _ in range(round(DURATION_S / PERIOD_S)):
-        plant.advance(steer_cmd, accel_cmd, friction)
+        plant.advance(steer_rad=steer_cmd, accel_mps2=accel_cmd, friction=friction)
         states.append(plant.state_vector)
     return np.asarray(states)
 

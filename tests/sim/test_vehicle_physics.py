@@ -32,7 +32,7 @@ def _brake_to_stop(
     plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=START_SPEED_MPS))
     time_s, max_yaw, locked = 0.0, 0.0, False
     while plant.state.speed_mps > 0.01 and time_s < 120.0:
-        state = plant.advance(steer, accel_cmd, friction)
+        state = plant.advance(steer_rad=steer, accel_mps2=accel_cmd, friction=friction)
         time_s += plant.period_s
         max_yaw = max(max_yaw, abs(state.yaw_rad))
         locked |= state.front_wheel_speed_radps == 0.0 and state.speed_mps > 5.0
@@ -82,9 +82,9 @@ def _steering_authority(accel_cmd: float, friction: float) -> float:
         plant = Plant()
         plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=25.0))
         for _ in range(16):
-            onset = plant.advance(0.0, accel_cmd, friction)
+            onset = plant.advance(steer_rad=0.0, accel_mps2=accel_cmd, friction=friction)
         for _ in range(14):
-            state = plant.advance(sign * steer, accel_cmd, friction)
+            state = plant.advance(steer_rad=sign * steer, accel_mps2=accel_cmd, friction=friction)
         turns.append(state.yaw_rad - onset.yaw_rad)
     return abs(turns[0] - turns[1]) / 2.0
 
@@ -130,7 +130,11 @@ def _drive_town03(speed_kph: float, friction: float) -> tuple[float, float]:
         steer = pure_pursuit_steer_rad(
             state.x_m, state.y_m, state.yaw_rad, float(tx), float(ty), controller
         )
-        plant.advance(steer, speed_loop.accel_mps2(target, state.speed_mps), friction)
+        plant.advance(
+            steer_rad=steer,
+            accel_mps2=speed_loop.accel_mps2(target, state.speed_mps),
+            friction=friction,
+        )
     return min_clearance, math.inf
 
 
@@ -157,7 +161,11 @@ def test_halving_the_step_changes_the_trajectory_little() -> None:
         plant = Plant(dt_s=dt_s, backend="interpreted")
         plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=20.0))
         for k in range(80):
-            plant.advance(0.04 if k < 40 else -0.02, -2.0 if k > 20 else 1.0, 0.4)
+            plant.advance(
+                steer_rad=0.04 if k < 40 else -0.02,
+                accel_mps2=-2.0 if k > 20 else 1.0,
+                friction=0.4,
+            )
         return plant.state_vector
 
     coarse, fine = run(0.002), run(0.001)
@@ -170,7 +178,7 @@ def test_starting_from_rest_is_stable() -> None:
     plant = Plant()
     plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=0.0))
     for _ in range(100):
-        state = plant.advance(0.0, 3.0, 0.2)
+        state = plant.advance(steer_rad=0.0, accel_mps2=3.0, friction=0.2)
     assert 0.0 < state.speed_mps < 5.0 * 3.0 + 1e-9
     assert np.isfinite(plant.state_vector).all()
     assert abs(state.y_m) < 0.05
@@ -181,7 +189,7 @@ def test_nan_commands_are_never_integrated() -> None:
     plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=10.0))
     before = plant.state_vector
     with pytest.raises(InvalidInputError, match="finite"):
-        plant.advance(float("nan"), 0.0, 0.8)
+        plant.advance(steer_rad=float("nan"), accel_mps2=0.0, friction=0.8)
     np.testing.assert_array_equal(plant.state_vector, before)
     with pytest.raises(ValueError, match="friction"):
-        plant.advance(0.0, 0.0, 0.0)
+        plant.advance(steer_rad=0.0, accel_mps2=0.0, friction=0.0)

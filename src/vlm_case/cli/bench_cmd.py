@@ -21,10 +21,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def bench_mpc(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Time every solver mode on the same recorded observations."""
-    from vlm_case.loop.bench import benchmark_solvers  # loads CasADi, runs a minute
+    from vlm_case.experiments.bench import benchmark_solvers  # loads CasADi, runs a minute
 
-    del args, config
-    report = benchmark_solvers()
+    del args
+    report = benchmark_solvers(config)
     lines = [
         f"{report['episode']} on {report['machine']}",
         f"{'solver':8s}{'steps':>6s}{'median':>9s}{'p95':>8s}{'p99':>8s}{'max':>8s} ms"

@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.conditions import CONDITIONS
-from vlm_case.loop.controllers import CONTROLLERS, SOLVERS, build_controller
+from vlm_case.control.mpc.config import SolverKind
+from vlm_case.loop.controllers import CONTROLLERS, MPC_CONTROLLERS, SOLVERS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
-from vlm_case.validation import to_plain
+from vlm_case.validation import InvalidInputError
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -24,9 +26,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     run.add_argument(
         "--speed-kph", type=finite_float, required=True, help="ego target (N) or lead speed (L, C)"
     )
-    run.add_argument("--controller", default="pure-pursuit", choices=sorted(CONTROLLERS))
     run.add_argument(
-        "--solver", default=None, choices=SOLVERS, help="the MPC's solver (default fatrop)"
+        "--controller",
+        default=None,
+        choices=sorted(CONTROLLERS),
+        help="the controller (default: the configuration's controller.name, pure-pursuit)",
+    )
+    run.add_argument(
+        "--solver",
+        default=None,
+        choices=SOLVERS,
+        help="the MPC's solver (default: the configuration's controller.mpc.solver, fatrop)",
     )
     run.add_argument("--seed", type=int, default=0)
     run.add_argument(
@@ -41,7 +51,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         type=Path,
         required=True,
         metavar="DIR",
-        help="directory for log.parquet, summary.json, config.yaml",
+        help="new directory for log.parquet, summary.json, config.yaml",
+    )
+    run.add_argument(
+        "--overwrite", action="store_true", help="replace an existing run directory at --out"
     )
     run.add_argument(
         "--video",
@@ -64,30 +77,50 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     plot.set_defaults(handler=plot_command)
 
 
+def with_choices(
+    config: VlmCaseConfig, controller: str | None, solver: str | None
+) -> VlmCaseConfig:
+    """``config`` with the command line's controller and solver (each None: keep the file's).
+
+    Raises:
+        InvalidInputError: a solver is asked of a controller that has none.
+    """
+    section = config.controller
+    if controller is not None:
+        section = replace(section, name=controller)
+    if solver is not None:
+        if section.name not in MPC_CONTROLLERS:
+            raise InvalidInputError(f"--solver: {section.name} has no solver to choose")
+        section = replace(section, mpc=replace(section.mpc, solver=SolverKind(solver)))
+    return replace(config, controller=section)
+
+
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
-    """Run one episode and store it."""
-    from vlm_case.loop.episode import LoopSetup, run_episode  # loads the simulator
-    from vlm_case.loop.storage import write_run
+    """Run one episode and store it (the folder appears whole, or not at all)."""
+    from vlm_case.loop.compose import compose_run  # loads the simulator
+    from vlm_case.loop.storage import run_directory, write_run_files
 
-    scenario = make_scenario(args.town, args.scenario, args.speed_kph, config.mapping)
+    resolved = with_choices(config, args.controller, args.solver)
+    scenario = make_scenario(args.town, args.scenario, args.speed_kph, resolved.mapping)
     route = load_route(scenario.town) if args.route_csv is None else load_route_csv(args.route_csv)
-    controller = build_controller(args.controller, route, config.episode, args.solver)
-    setup = LoopSetup(config.episode, config.vehicle, config.envelope, config.mapping)
-    result = run_episode(scenario, controller, seed=args.seed, setup=setup, route=route)
-    write_run(result, args.out, to_plain(config))
-    summary = result.summary()
     video = None
-    if args.video is not None:
-        from vlm_case.loop.video import find_ffmpeg, write_video
+    with run_directory(args.out, overwrite=args.overwrite) as staging:
+        result = compose_run(resolved, scenario, seed=args.seed, route=route).drive()
+        write_run_files(result, staging)
+        summary = result.summary()
+        if args.video is not None:
+            from vlm_case.loop.video import find_ffmpeg, write_video
 
-        if args.video == "auto":
-            video = args.out / ("video.mp4" if find_ffmpeg() else "video.gif")
-        else:
-            video = Path(args.video)
-        write_video(route, result.log, summary, video, config.envelope, seed=args.seed)
+            if args.video == "auto":
+                name = "video.mp4" if find_ffmpeg() else "video.gif"
+                written, video = staging / name, args.out / name
+            else:
+                written = video = Path(args.video)
+            write_video(route, result.log, summary, written, resolved.envelope, seed=args.seed)
     metrics = result.metrics
+    solver = f", {result.solver}" if result.solver else ""
     text = (
-        f"{summary['scenario_id']} with {summary['controller']} (seed {args.seed}): "
+        f"{summary['scenario_id']} with {summary['controller']}{solver} (seed {args.seed}): "
         f"{summary['outcome']} - {result.reason}\n"
         f"  distance {metrics.distance_m:.0f} m in {metrics.duration_s:.1f} s, mean speed "
         f"{3.6 * metrics.mean_speed_mps:.1f} km/h, min clearance {metrics.min_clearance_m:.3f} m\n"
@@ -99,7 +132,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 
 def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw a stored run."""
-    from vlm_case.loop.plot import plot_run  # loads matplotlib
+    from vlm_case.analysis.plot import plot_run  # loads matplotlib
     from vlm_case.loop.storage import read_run
 
     del config

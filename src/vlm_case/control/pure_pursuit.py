@@ -1,10 +1,10 @@
 """A reference controller: pure-pursuit steering and a PI speed loop.
 
-It drives the simulator's tests until the MPCs exist, and stays useful as a plain baseline
-that the safety filter can wrap. Steering follows Coulter's pure pursuit: aim at the lane
-centre a look-ahead distance ahead and steer onto the circle through it,
-``delta = atan(2 L sin(alpha) / l_d)``. Speed is a PI loop on the target speed, clipped to
-the actuator range.
+A plain baseline that ignores theta, which is what the safety filter exists to wrap
+(``pure-pursuit+filter``), and the lateral tracker of VLM-MPC. Steering follows Coulter's pure
+pursuit: aim at the lane centre a look-ahead distance ahead and steer onto the circle through
+it, ``delta = atan(2 L sin(alpha) / l_d)``. Speed is a PI loop on the target speed, clipped to
+the actuator range; behind a lead the target drops to hold a time gap.
 """
 
 from __future__ import annotations
@@ -29,7 +29,16 @@ class PositionSource(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class PurePursuitParameters:
-    """Gains and limits of the reference controller."""
+    """Gains and limits of the reference controller.
+
+    Attributes:
+        wheelbase_m: L (in the configuration tree, derived from the vehicle).
+        lookahead_time_s, min_lookahead_m: look-ahead distance l_d = max(l_min, t_la v).
+        speed_gain_per_s, speed_integral_gain_per_s2: the PI speed loop.
+        accel_min_mps2, accel_max_mps2, steer_max_rad: command limits.
+        standstill_gap_m, time_gap_s: the desired gap behind a lead, d_0 + t_h v.
+        gap_gain_per_s: how fast the speed target closes a gap error.
+    """
 
     wheelbase_m: float = 2.875
     lookahead_time_s: float = 0.8
@@ -39,12 +48,21 @@ class PurePursuitParameters:
     accel_min_mps2: float = -8.0
     accel_max_mps2: float = 3.0
     steer_max_rad: float = 0.5
+    standstill_gap_m: float = 5.0
+    time_gap_s: float = 1.5
+    gap_gain_per_s: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("wheelbase_m", "lookahead_time_s", "min_lookahead_m", "steer_max_rad"):
             require_positive(name, getattr(self, name))
-        require_non_negative("speed_gain_per_s", self.speed_gain_per_s)
-        require_non_negative("speed_integral_gain_per_s2", self.speed_integral_gain_per_s2)
+        for name in (
+            "speed_gain_per_s",
+            "speed_integral_gain_per_s2",
+            "standstill_gap_m",
+            "time_gap_s",
+            "gap_gain_per_s",
+        ):
+            require_non_negative(name, getattr(self, name))
         require_positive("accel_max_mps2", self.accel_max_mps2)
         require_positive("-accel_min_mps2", -self.accel_min_mps2)
 
@@ -118,16 +136,10 @@ class PurePursuitController:
         parameters: PurePursuitParameters | None = None,
         *,
         period_s: float = 0.05,
-        standstill_gap_m: float = 5.0,
-        time_gap_s: float = 1.5,
-        gap_gain_per_s: float = 0.3,
     ) -> None:
         self._route = route
         self._p = parameters if parameters is not None else PurePursuitParameters()
         self._period_s = period_s
-        self._standstill_gap_m = standstill_gap_m
-        self._time_gap_s = time_gap_s
-        self._gap_gain_per_s = gap_gain_per_s
         self._speed = SpeedPI(self._p, period_s)
 
     def reset(self) -> None:
@@ -140,14 +152,13 @@ class PurePursuitController:
         start = time.perf_counter()
         steer = follow_lane_steer_rad(self._route, observation, self._p)
         speed_ref = observation.target_speed_mps
+        p = self._p
         if observation.lead_valid:
-            desired = self._standstill_gap_m + self._time_gap_s * observation.speed_mps
-            follow = observation.lead_speed_mps + self._gap_gain_per_s * (
-                observation.gap_m - desired
-            )
+            desired = p.standstill_gap_m + p.time_gap_s * observation.speed_mps
+            follow = observation.lead_speed_mps + p.gap_gain_per_s * (observation.gap_m - desired)
             speed_ref = max(0.0, min(speed_ref, follow))
         accel = self._speed.accel_mps2(speed_ref, observation.speed_mps)
-        if observation.lead_valid and observation.gap_m < self._standstill_gap_m:
+        if observation.lead_valid and observation.gap_m < p.standstill_gap_m:
             accel = self._p.accel_min_mps2
         diagnostics = ControlDiagnostics(solve_time_s=time.perf_counter() - start)
         return ControlOutput(accel_mps2=accel, steer_rad=steer, diagnostics=diagnostics)

@@ -1,5 +1,6 @@
-"""The closed loop: simulator, context, envelope and controller composed into episodes.
+"""The closed loop: simulator, context, envelope and controller composed into runs.
 
-The Gymnasium environment lives in :mod:`vlm_case.loop.gym_env`; importing it registers
-``vlm_case/LaneFollow-v0`` (it needs the ``gym`` extra).
+:func:`vlm_case.loop.compose.compose_run` builds a run from a resolved configuration; the
+Gymnasium environment lives in :mod:`vlm_case.loop.gym_env` (importing it registers
+``vlm_case/LaneFollow-v0``; it needs the ``gym`` extra).
 """

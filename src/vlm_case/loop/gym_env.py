@@ -23,8 +23,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from vlm_case.config import VlmCaseConfig
 from vlm_case.control.base import ControlOutput
-from vlm_case.loop.episode import ClosedLoop, LoopSetup
+from vlm_case.loop.closed_loop import ClosedLoop
+from vlm_case.loop.compose import compose_loop
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import make_scenario
@@ -41,7 +43,8 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         town: ``"town03"`` or ``"town04"``.
         scenario: condition id (N1-N3, L1-L5, C1-C3).
         speed_kph: ego target (N) or lead speed (L, C).
-        setup: loop, vehicle, envelope and mapping parameters.
+        config: the resolved configuration (its controller section is unused: the agent
+            drives).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012  (Gymnasium's API)
@@ -51,18 +54,18 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         town: str = "town04",
         scenario: str = "N1",
         speed_kph: float = 70.0,
-        setup: LoopSetup | None = None,
+        config: VlmCaseConfig | None = None,
     ) -> None:
-        self._scenario = make_scenario(town, scenario, speed_kph)
+        self._config = config if config is not None else VlmCaseConfig()
+        self._scenario = make_scenario(town, scenario, speed_kph, self._config.mapping)
         self._route: Route = load_route(self._scenario.town)
-        self._setup = setup if setup is not None else LoopSetup()
-        vehicle = self._setup.vehicle
+        vehicle = self._config.vehicle
         self.action_space = spaces.Box(
             low=np.array([-vehicle.brake_max_mps2, -vehicle.steer_max_rad], dtype=np.float32),
             high=np.array([vehicle.accel_max_mps2, vehicle.steer_max_rad], dtype=np.float32),
             dtype=np.float32,
         )
-        settings = self._setup.config
+        settings = self._config.loop
         preview = round(settings.preview_horizon_m / settings.preview_step_m) + 1
         self.observation_space = spaces.Box(
             low=-np.inf, high=np.inf, shape=(11 + preview,), dtype=np.float32
@@ -96,7 +99,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         del options
         run_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._loop = ClosedLoop(self._scenario, seed=run_seed, setup=self._setup, route=self._route)
+        self._loop = compose_loop(self._config, self._scenario, seed=run_seed, route=self._route)
         self._last_s_m = self._loop.s_m
         return self._vector(), {"scenario_id": self._scenario.scenario_id, "run_seed": run_seed}
 
@@ -108,7 +111,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         outcome = self._loop.apply(ControlOutput(accel_mps2=accel, steer_rad=steer))
         loop = self._loop
         progress = (loop.s_m - self._last_s_m) / (
-            self._scenario.target_speed_mps * self._setup.config.control_period_s
+            self._scenario.target_speed_mps * self._config.loop.control_period_s
         )
         self._last_s_m = loop.s_m
         info: dict[str, Any] = {"outcome": None if outcome is None else str(outcome)}

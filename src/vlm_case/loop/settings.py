@@ -8,8 +8,8 @@ from vlm_case.validation import require_non_negative, require_positive
 
 
 @dataclass(frozen=True, slots=True)
-class EpisodeConfig:
-    """How a run is simulated (SPEC §5).
+class LoopConfig:
+    """How a run is simulated (SPEC §5): clocks, start, preview, timeout, seeded noise.
 
     Attributes:
         control_period_s: controller period (20 Hz).

@@ -1,14 +1,26 @@
 """A run on disk: ``log.parquet`` (per-step), ``summary.json`` (outcome, metrics), ``config.yaml``.
 
-Writing is atomic per file (write to a temporary name, then rename), so an interrupted run
-never leaves a half-written file behind that a later reader would trust. Reading validates
-the files: a missing column, an unknown outcome or a malformed summary is a clear error.
+A run folder always holds one whole run:
+
+1. The files are written into a fresh staging folder beside the target (``.NAME.staging-*``),
+   then the staging folder is renamed into place. An existing target is refused unless
+   ``overwrite`` is given, and only a vlm-case run folder (or an empty one) is ever replaced:
+   it is renamed aside first and deleted after the new run is in place. A process killed at
+   any moment leaves the old run, the new run, or no run under the name; never a mix.
+2. The three files are tied together: the summary names the run's id, which the log's
+   metadata repeats, and the SHA-256 of ``config.yaml``. :func:`read_run` refuses a folder
+   whose files disagree, and a log written with another schema version.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import os
+import shutil
+import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,24 +28,32 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-import yaml
-from numpy.typing import NDArray
 
-from vlm_case.loop.episode import LOG_COLUMNS, EpisodeResult
+from vlm_case.config import dump_config
+from vlm_case.loop.log_schema import (
+    COLUMN_KINDS,
+    LOG_COLUMNS,
+    LOG_SCHEMA_VERSION,
+    ColumnKind,
+    RunLog,
+)
 from vlm_case.loop.outcome import Outcome
-from vlm_case.validation import ConfigError, json_safe
-
-FloatArray = NDArray[np.float64]
+from vlm_case.loop.result import EpisodeResult
+from vlm_case.validation import ConfigError, json_safe, load_yaml_text
 
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
 CONFIG_FILE = "config.yaml"
-SUMMARY_KEYS = ("scenario_id", "controller", "seed", "outcome", "route_start_s_m")
+RUN_FILES = (LOG_FILE, SUMMARY_FILE, CONFIG_FILE)
+SUMMARY_KEYS = ("scenario_id", "controller", "seed", "outcome", "route_start_s_m", "run_id")
 """Summary fields every reader relies on."""
+
+_META_RUN_ID = b"vlm_case.run_id"
+_META_SCHEMA = b"vlm_case.log_schema_version"
 
 
 class RunFileError(ConfigError):
-    """A stored run is missing or malformed."""
+    """A stored run is missing, malformed, inconsistent or of another version."""
 
 
 @dataclass(frozen=True)
@@ -42,55 +62,187 @@ class StoredRun:
 
     directory: Path
     summary: dict[str, Any]
-    log: dict[str, FloatArray]
+    log: RunLog
     config: dict[str, Any]
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    partial.write_bytes(data)
-    os.replace(partial, path)
+def _is_run_folder(directory: Path) -> bool:
+    """True for an empty folder or one that holds nothing but a vlm-case run's files."""
+    names = {path.name for path in directory.iterdir()}
+    return not names or SUMMARY_FILE in names or LOG_FILE in names
 
 
-def write_run(result: EpisodeResult, directory: Path, config: dict[str, Any]) -> Path:
-    """Write a run's log, summary and resolved configuration into ``directory``."""
-    directory.mkdir(parents=True, exist_ok=True)
-    table = pa.table({name: pa.array(result.log[name]) for name in LOG_COLUMNS})
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
-    _atomic_write(directory / LOG_FILE, sink.getvalue().to_pybytes())
-    summary = json.dumps(json_safe(result.summary()), indent=2, allow_nan=False)
-    _atomic_write(directory / SUMMARY_FILE, summary.encode())
-    _atomic_write(directory / CONFIG_FILE, yaml.safe_dump(config, sort_keys=False).encode())
-    return directory
+def _remove_stale_siblings(directory: Path) -> None:
+    """Delete staging and replaced folders of ``directory`` left by killed processes."""
+    for sibling in directory.parent.glob(f".{directory.name}.*-*"):
+        kind, _, pid = sibling.name.rpartition("-")
+        if not kind.endswith((".staging", ".replaced")) or not pid.isdigit():
+            continue
+        if _process_alive(int(pid)):
+            continue
+        shutil.rmtree(sibling, ignore_errors=True)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # it exists but belongs to someone else
+    return True
+
+
+@contextlib.contextmanager
+def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]:
+    """A staging folder for a run's files, renamed into ``directory`` when the block ends.
+
+    The checks happen on entry, before any simulation: the target must not exist (unless
+    ``overwrite`` and it is a run folder), its parent must be a writable folder. If the block
+    raises, the staging folder is removed and the target is left as it was.
+
+    Raises:
+        RunFileError: the target exists, is a file, lies under a file or is not writable.
+    """
+    directory = Path(directory)
+    if directory.exists():
+        if not directory.is_dir():
+            raise RunFileError(f"{directory}: exists and is not a folder")
+        if not overwrite:
+            raise RunFileError(f"{directory}: already exists (pass --overwrite to replace it)")
+        if not _is_run_folder(directory):
+            raise RunFileError(
+                f"{directory}: exists and is not a vlm-case run folder; refusing to replace it"
+            )
+    parent = directory.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise RunFileError(f"{directory}: cannot create it (a parent is a file)") from None
+    except OSError as error:
+        raise RunFileError(f"{directory}: cannot create it ({error.strerror})") from None
+    _remove_stale_siblings(directory)
+    staging = parent / f".{directory.name}.staging-{os.getpid()}"
+    try:
+        staging.mkdir()
+    except FileExistsError:
+        shutil.rmtree(staging)
+        staging.mkdir()
+    except OSError as error:
+        raise RunFileError(f"{directory}: cannot write into {parent} ({error.strerror})") from None
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    replaced = parent / f".{directory.name}.replaced-{os.getpid()}"
+    if directory.exists():
+        os.replace(directory, replaced)
+    os.replace(staging, directory)
+    shutil.rmtree(replaced, ignore_errors=True)
+
+
+def write_run_files(result: EpisodeResult, folder: Path) -> None:
+    """Write a run's log, summary and resolved configuration into ``folder`` (a staging one)."""
+    run_id = uuid.uuid4().hex
+    config_text = dump_config(result.config)
+    arrays = {
+        name: pa.array(
+            result.log[name].tolist() if COLUMN_KINDS[name] is ColumnKind.TEXT else result.log[name]
+        )
+        for name in LOG_COLUMNS
+    }
+    table = pa.table(arrays).replace_schema_metadata(
+        {_META_RUN_ID: run_id.encode(), _META_SCHEMA: str(LOG_SCHEMA_VERSION).encode()}
+    )
+    pq.write_table(table, folder / LOG_FILE)
+    (folder / CONFIG_FILE).write_text(config_text, encoding="utf-8")
+    summary = {
+        **result.summary(),
+        "run_id": run_id,
+        "config_sha256": hashlib.sha256(config_text.encode()).hexdigest(),
+    }
+    text = json.dumps(json_safe(summary), indent=2, allow_nan=False)
+    (folder / SUMMARY_FILE).write_text(text + "\n", encoding="utf-8")
+
+
+def write_run(result: EpisodeResult, directory: Path, *, overwrite: bool = False) -> Path:
+    """Write a whole run into ``directory`` (see :func:`run_directory`); returns the folder."""
+    with run_directory(directory, overwrite=overwrite) as staging:
+        write_run_files(result, staging)
+    return Path(directory)
+
+
+def _read_summary(path: Path) -> dict[str, Any]:
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise RunFileError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(summary, dict):
+        raise RunFileError(f"{path}: expected a JSON object")
+    missing_keys = [key for key in SUMMARY_KEYS if key not in summary]
+    if missing_keys:
+        raise RunFileError(f"{path}: missing {', '.join(missing_keys)}")
+    if summary["outcome"] not in {str(outcome) for outcome in Outcome}:
+        raise RunFileError(f"{path}: unknown outcome {summary['outcome']!r}")
+    return summary
+
+
+def _read_log(path: Path, run_id: str) -> RunLog:
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as error:
+        raise RunFileError(f"{path}: not a Parquet file ({error})") from None
+    metadata = table.schema.metadata or {}
+    version = metadata.get(_META_SCHEMA, b"1").decode()
+    if version != str(LOG_SCHEMA_VERSION):
+        raise RunFileError(
+            f"{path}: log schema version {version}, but this vlm-case reads version "
+            f"{LOG_SCHEMA_VERSION}; rerun the run with this version"
+        )
+    if metadata.get(_META_RUN_ID, b"").decode() != run_id:
+        raise RunFileError(
+            f"{path}: belongs to another run than {path.parent / SUMMARY_FILE} "
+            "(the folder mixes two runs; rerun it)"
+        )
+    missing = [name for name in LOG_COLUMNS if name not in table.column_names]
+    if missing:
+        raise RunFileError(f"{path}: missing column(s) {', '.join(missing)}")
+    log: RunLog = {}
+    for name in LOG_COLUMNS:
+        kind = COLUMN_KINDS[name]
+        values = table.column(name)
+        log[name] = (
+            np.asarray(values.to_pylist(), dtype=object)
+            if kind is ColumnKind.TEXT
+            else values.to_numpy().astype(kind.dtype)
+        )
+    return log
 
 
 def read_run(directory: Path) -> StoredRun:
-    """Read and validate a run written by :func:`write_run`."""
-    for name in (LOG_FILE, SUMMARY_FILE):
+    """Read and validate a run written by :func:`write_run`.
+
+    Raises:
+        RunFileError: a file is missing or malformed, the files belong to different runs, or
+            the log was written with another schema version.
+    """
+    directory = Path(directory)
+    for name in RUN_FILES:
         if not (directory / name).is_file():
-            raise RunFileError(f"{directory}: no {name} (is this a vlm-case run directory?)")
+            raise RunFileError(f"{directory}: no {name} (is this a vlm-case run folder?)")
+    summary = _read_summary(directory / SUMMARY_FILE)
+    log = _read_log(directory / LOG_FILE, str(summary["run_id"]))
+    config_bytes = (directory / CONFIG_FILE).read_bytes()
+    if hashlib.sha256(config_bytes).hexdigest() != summary.get("config_sha256"):
+        raise RunFileError(
+            f"{directory / CONFIG_FILE}: is not the configuration of this run "
+            "(its digest differs from the summary's)"
+        )
     try:
-        summary = json.loads((directory / SUMMARY_FILE).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as error:
-        raise RunFileError(f"{directory / SUMMARY_FILE}: not valid JSON ({error.msg})") from None
-    if not isinstance(summary, dict):
-        raise RunFileError(f"{directory / SUMMARY_FILE}: expected a JSON object")
-    missing_keys = [key for key in SUMMARY_KEYS if key not in summary]
-    if missing_keys:
-        raise RunFileError(f"{directory / SUMMARY_FILE}: missing {', '.join(missing_keys)}")
-    if summary["outcome"] not in {str(outcome) for outcome in Outcome}:
-        raise RunFileError(f"{directory / SUMMARY_FILE}: unknown outcome {summary['outcome']!r}")
-    try:
-        table = pq.read_table(directory / LOG_FILE)
-    except (pa.ArrowInvalid, OSError) as error:
-        raise RunFileError(f"{directory / LOG_FILE}: not a Parquet file ({error})") from None
-    missing = [name for name in LOG_COLUMNS if name not in table.column_names]
-    if missing:
-        raise RunFileError(f"{directory / LOG_FILE}: missing column(s) {', '.join(missing)}")
-    log = {name: table.column(name).to_numpy().astype(np.float64) for name in LOG_COLUMNS}
-    config_path = directory / CONFIG_FILE
-    config = (
-        yaml.safe_load(config_path.read_text(encoding="utf-8")) if config_path.is_file() else {}
-    )
-    return StoredRun(directory=directory, summary=summary, log=log, config=config or {})
+        config = load_yaml_text(config_bytes.decode("utf-8"), str(directory / CONFIG_FILE))
+    except (ConfigError, UnicodeDecodeError) as error:
+        raise RunFileError(f"{directory / CONFIG_FILE}: not valid YAML ({error})") from None
+    if not isinstance(config, dict):
+        raise RunFileError(f"{directory / CONFIG_FILE}: expected a mapping")
+    return StoredRun(directory=directory, summary=summary, log=log, config=config)

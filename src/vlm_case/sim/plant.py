@@ -106,16 +106,21 @@ class Plant:
             raise InvalidInputError(f"plant state must be {len(STATE_NAMES)} finite numbers")
         self._state[:] = vector
 
-    def advance(self, steer_cmd_rad: float, accel_cmd_mps2: float, friction: float) -> PlantState:
+    def advance(self, *, steer_rad: float, accel_mps2: float, friction: float) -> PlantState:
         """Integrate one control period with the command and road friction held.
+
+        Args:
+            steer_rad: commanded front steering angle.
+            accel_mps2: commanded longitudinal acceleration.
+            friction: road friction coefficient under the car.
 
         Raises:
             InvalidInputError: a command or the friction is not finite (never integrated).
         """
-        if not (np.isfinite(steer_cmd_rad) and np.isfinite(accel_cmd_mps2)):
+        if not (np.isfinite(steer_rad) and np.isfinite(accel_mps2)):
             raise InvalidInputError("plant command must be finite")
         require_in_range("friction", friction, 0.0, 1.5, low_inclusive=False)
-        self._command[0], self._command[1] = steer_cmd_rad, accel_cmd_mps2
+        self._command[0], self._command[1] = steer_rad, accel_mps2
         self._friction[0] = friction
         self._evaluate()
         self._state[:] = self._next

@@ -60,6 +60,9 @@ STATE_NAMES = (
 
 GRAVITY_MPS2 = 9.81
 
+TOP_SPEED_BAND_MPS = 2.0
+"""The drive force fades to zero over this speed band below the vehicle's top speed."""
+
 
 def peak_slip(friction: Any, tyre: TyreParameters) -> Any:
     """Longitudinal slip at which the pure-slip force peaks, for road friction ``friction``.
@@ -96,7 +99,11 @@ def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> A
         ca.fmax((steer_target - steer) / p.steer_time_constant_s, -p.steer_rate_max_radps),
         p.steer_rate_max_radps,
     )
-    accel_target = ca.fmin(ca.fmax(accel_cmd, -p.brake_max_mps2), p.accel_max_mps2)
+    # The drive fades out over the last TOP_SPEED_BAND_MPS below the top speed.
+    drive_limit = p.accel_max_mps2 * _ramp_down(
+        speed - (p.top_speed_mps - TOP_SPEED_BAND_MPS), TOP_SPEED_BAND_MPS
+    )
+    accel_target = ca.fmin(ca.fmax(accel_cmd, -p.brake_max_mps2), drive_limit)
     accel_rate = (accel_target - accel) / p.accel_time_constant_s
     # 2. Slip angles and longitudinal slips (denominators floored for low speeds).
     moving = speed > 0.5 * p.kinematic_blend_speed_mps

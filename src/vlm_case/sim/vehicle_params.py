@@ -69,6 +69,7 @@ class VehicleParameters:
     steer_max_rad: float = 0.5
     accel_max_mps2: float = 4.0
     brake_max_mps2: float = 10.0
+    top_speed_mps: float = 60.0
     traction_control: bool = True
     abs_enabled: bool = False
     traction_slip_threshold: float = 0.08
@@ -95,6 +96,7 @@ class VehicleParameters:
             "steer_max_rad",
             "accel_max_mps2",
             "brake_max_mps2",
+            "top_speed_mps",
             "slip_control_band",
             "slip_speed_floor_mps",
             "kinematic_blend_speed_mps",

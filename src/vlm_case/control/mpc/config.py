@@ -1,4 +1,7 @@
-"""Parameters of the MPC (SPEC §4, §4a): horizon, weights, limits, solver, envelope mode."""
+"""Parameters of the MPC (SPEC §4, §4a): horizon, weights, limits, solver; the variants' flags.
+
+Readable without CasADi (the configuration tree and the controller registry import it).
+"""
 
 from __future__ import annotations
 
@@ -49,15 +52,14 @@ class MpcWeights:
 
 @dataclass(frozen=True, slots=True)
 class MpcConfig:
-    """One MPC configuration; the variants differ only in the envelope flags.
+    """The settings every MPC variant shares (the variants differ only in :class:`VariantFlags`).
 
     Attributes:
         horizon_steps: N.
         step_s: discretisation step (N * step_s previews 4 s; 100 m at 90 km/h).
-        use_envelope: impose U_safe (friction circle hard, RSS and lateral rows soft).
-        adapt_friction: use the context's mu (else the nominal mu).
-        adapt_visibility: use the context's o_f (else o_f = 1).
-        nominal_friction: mu assumed when friction is not adapted.
+        nominal_friction: mu assumed when friction is not adapted (Base, Fixed-Envelope,
+            visibility-only).
+        nominal_observability: o_f assumed when visibility is not adapted.
         corner_share: eta, share of mu g the cornering penalty leaves to lateral demand.
         path_demand_tolerance: the path-demand penalty starts this fraction above the friction
             circle's radius. At 0 it would repeat the hard circle exactly on a straight (with
@@ -68,7 +70,8 @@ class MpcConfig:
             under-steer it exists for: demand above the circle by more than this fraction.
         accel_min_mps2, accel_max_mps2, steer_max_rad: actuator bounds (hard).
         jerk_max_mps3, steer_rate_max_radps: rate limits between planned steps (hard).
-        accel_lag_s: first-order actuator lag modelled in the prediction (the plant's).
+        accel_lag_s: first-order actuator lag modelled in the prediction; in the
+            configuration tree it is derived from the vehicle's ``accel_time_constant_s``.
         standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
         follow_range_m: spacing is tracked only while the gap is below this.
         solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM, the
@@ -88,6 +91,10 @@ class MpcConfig:
             N3 at 60 km/h worse (min clearance 0.27 m without the dual shift, a lane
             departure with it, against 0.56 m without the term), so it is off by default.
         time_budget_s: a solve slower than this is reported as over budget.
+        solve_time_limit_s: IPOPT stops a solve after this wall time (it then falls back
+            like any failed solve). fatrop has no clock: it and the RTI mode are bounded by
+            their iteration caps, and every solve is bounded by the finite, physically
+            plausible problem data the controller checks before calling a solver.
         enforce_time_budget: apply the fallback instead of an over-budget solution (its plan is
             kept as the next warm start). Off by default: wall time would make a simulated run
             depend on the machine's speed, and runs must be reproducible for their seed.
@@ -106,10 +113,8 @@ class MpcConfig:
 
     horizon_steps: int = 20
     step_s: float = 0.2
-    use_envelope: bool = True
-    adapt_friction: bool = True
-    adapt_visibility: bool = True
     nominal_friction: float = 0.8
+    nominal_observability: float = 1.0
     corner_share: float = 0.7
     path_demand_tolerance: float = 0.05
     accel_min_mps2: float = -8.0
@@ -129,6 +134,7 @@ class MpcConfig:
     tolerance: float = 1e-4
     mu_init: float = 1e-2
     time_budget_s: float = 0.05
+    solve_time_limit_s: float = 1.0
     enforce_time_budget: bool = False
     rti_backup: bool = True
     braking_floor_mps2: float = 0.5
@@ -152,10 +158,12 @@ class MpcConfig:
             "tolerance",
             "mu_init",
             "time_budget_s",
+            "solve_time_limit_s",
         ):
             require_positive(name, getattr(self, name))
         require_positive("-accel_min_mps2", -self.accel_min_mps2)
         require_in_range("nominal_friction", self.nominal_friction, 0.0, 1.0, low_inclusive=False)
+        require_in_range("nominal_observability", self.nominal_observability, 0.0, 1.0)
         require_in_range("corner_share", self.corner_share, 0.0, 1.0, low_inclusive=False)
         require_non_negative("standstill_spacing_m", self.standstill_spacing_m)
         require_non_negative("time_headway_s", self.time_headway_s)
@@ -179,3 +187,38 @@ class MpcConfig:
             smoothing=self.smoothing,
             braking_floor_mps2=max(envelope.braking_floor_mps2, self.braking_floor_mps2),
         )
+
+
+@dataclass(frozen=True, slots=True)
+class VariantFlags:
+    """What makes an MPC variant: whether it has the envelope, and which parameters it adapts.
+
+    Attributes:
+        use_envelope: impose U_safe (friction circle hard, RSS and lateral rows soft).
+        adapt_friction: plan with the context's mu (else ``MpcConfig.nominal_friction``).
+        adapt_visibility: plan with the context's o_f (else ``nominal_observability``).
+    """
+
+    use_envelope: bool
+    adapt_friction: bool
+    adapt_visibility: bool
+
+
+VARIANTS: dict[str, VariantFlags] = {
+    # The proposed controller: the envelope with the context's mu and o_f.
+    "case-mpc": VariantFlags(use_envelope=True, adapt_friction=True, adapt_visibility=True),
+    # No envelope; cornering penalty and spacing at nominal mu = 0.8, o_f = 1.
+    "base-mpc": VariantFlags(use_envelope=False, adapt_friction=False, adapt_visibility=False),
+    # The full envelope frozen at mu = 0.8, o_f = 1.
+    "fixed-envelope-mpc": VariantFlags(
+        use_envelope=True, adapt_friction=False, adapt_visibility=False
+    ),
+    # Ablations: adapt one parameter, freeze the other at nominal.
+    "friction-only-mpc": VariantFlags(
+        use_envelope=True, adapt_friction=True, adapt_visibility=False
+    ),
+    "visibility-only-mpc": VariantFlags(
+        use_envelope=True, adapt_friction=False, adapt_visibility=True
+    ),
+}
+"""Variant name -> the flags that make it."""

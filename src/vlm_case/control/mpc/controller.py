@@ -16,6 +16,7 @@ Each control step:
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from dataclasses import dataclass, replace
@@ -24,8 +25,9 @@ import numpy as np
 
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
-from vlm_case.control.mpc.config import MpcConfig, SolverKind
-from vlm_case.control.mpc.problem import NX, MpcProblem, shared_problem
+from vlm_case.control.mpc.config import MpcConfig, SolverKind, VariantFlags
+from vlm_case.control.mpc.layout import NX, ParameterLayout
+from vlm_case.control.mpc.problem import MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.envelope import Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
@@ -43,11 +45,40 @@ MAX_OBSERVABILITY = 1.0 - 1e-9
 """o_f is kept just below 1 so the margin's (1 - o_f)^alpha stays differentiable."""
 
 
-@dataclass(frozen=True)
-class _Attempt:
-    """One solver call's outcome."""
+PLAUSIBLE_LIMITS = {
+    "speed": 100.0,  # m/s: no road vehicle of this model goes faster
+    "curvature": 1.0,  # 1/m: a 1 m radius; roads stay far below (the route loader caps 0.2)
+    "lane width": 20.0,  # m
+}
+"""Bounds on the problem data beyond which a solve is not attempted (the fallback acts)."""
 
-    usable: bool
+
+class AttemptKind(enum.StrEnum):
+    """What one solver call delivered."""
+
+    USABLE = "usable"  # converged, or stopped at a primal-feasible iterate
+    UNUSABLE = "unusable"  # stopped elsewhere; the fallback (or the backup) must act
+    ERROR = "error"  # the solver raised
+
+
+@dataclass(frozen=True)
+class SolveAttempt:
+    """One solver call's result (the caller decides what to keep of it).
+
+    Attributes:
+        kind: usable, unusable or error.
+        rti: whether it was a real-time iteration (whose iterate is kept even when unusable).
+        backup: whether it was the RTI backup of a failed primary solve.
+        solution, constraints, multipliers: the solver's iterate (empty after an error).
+        iterations: solver iterations.
+        status: the solver's return status (or the error).
+        reason: a sentence for the diagnostics when unusable.
+        accel_mps2, steer_rad: the first action of the plan.
+    """
+
+    kind: AttemptKind
+    rti: bool
+    backup: bool
     solution: np.ndarray
     constraints: np.ndarray
     multipliers: tuple[np.ndarray, np.ndarray]
@@ -57,30 +88,101 @@ class _Attempt:
     accel_mps2: float
     steer_rad: float
 
+    @property
+    def usable(self) -> bool:
+        """Whether the first action may be applied."""
+        return self.kind is AttemptKind.USABLE
+
+    @property
+    def keeps_iterate(self) -> bool:
+        """Whether the iterate is the next warm start (a usable plan, or an RTI iterate)."""
+        if self.kind is AttemptKind.ERROR:
+            return False
+        return self.usable or (self.rti and bool(np.isfinite(self.solution).all()))
+
+
+def _error_attempt(message: str, rti: bool, backup: bool) -> SolveAttempt:
+    empty = np.empty(0)
+    return SolveAttempt(
+        AttemptKind.ERROR,
+        rti,
+        backup,
+        empty,
+        empty,
+        (empty, empty),
+        0,
+        "error",
+        message,
+        math.nan,
+        math.nan,
+    )
+
+
+def implausible_problem_data(
+    x0: np.ndarray, parameters: np.ndarray, layout: ParameterLayout
+) -> str:
+    """Why this step's problem data cannot be solved ("" if it can).
+
+    Non-finite values make the interior-point solvers loop or fail inside C code; values far
+    beyond physics (a speed of 1e9 m/s, a curvature of 1e6 1/m) overflow their scaling. Both
+    are answered by the fallback instead.
+    """
+    if not np.isfinite(x0).all():
+        return "initial state is not finite"
+    if not np.isfinite(parameters).all():
+        return "problem data is not finite"
+    if abs(x0[2]) > PLAUSIBLE_LIMITS["speed"]:
+        return f"speed {x0[2]:.3g} m/s is beyond any vehicle"
+    curvature = np.abs(parameters[layout.curvatures]).max(initial=0.0)
+    if curvature > PLAUSIBLE_LIMITS["curvature"]:
+        return f"curvature {curvature:.3g} 1/m is beyond any road"
+    speed_ref = parameters[layout.scalar("speed_ref")]
+    lane_width = parameters[layout.scalar("lane_width")]
+    if abs(speed_ref) > PLAUSIBLE_LIMITS["speed"]:
+        return f"reference speed {speed_ref:.3g} m/s is beyond any vehicle"
+    if not 0.0 < lane_width <= PLAUSIBLE_LIMITS["lane width"]:
+        return f"lane width {lane_width:.3g} m is not a lane"
+    return ""
+
 
 class MpcController:
     """A receding-horizon controller over the envelope (see module docstring).
 
     Args:
         name: the controller's name in logs (e.g. ``"case-mpc"``).
-        config: the MPC configuration (the variant's flags included).
+        config: the settings every variant shares.
+        flags: what makes the variant (envelope on or off, which parameters it adapts).
         envelope: envelope parameters shared with the monitor.
     """
 
-    def __init__(self, name: str, config: MpcConfig, envelope: EnvelopeConfig | None = None):
+    def __init__(
+        self,
+        name: str,
+        config: MpcConfig,
+        flags: VariantFlags,
+        envelope: EnvelopeConfig | None = None,
+    ) -> None:
         self.name = name
         self.config = config
+        self.flags = flags
         self.envelope = envelope if envelope is not None else EnvelopeConfig()
         self._rows = config.envelope_for_mpc(self.envelope)  # the envelope as the rows use it
-        self._problem: MpcProblem = shared_problem(config, self.envelope)
+        use = flags.use_envelope
+        self._problem: MpcProblem = shared_problem(config, self.envelope, use)
         # A converging solver that fails falls back first on one real-time iteration of the
         # same problem from the same warm start, and only then on the braking fallback.
         self._backup: MpcProblem | None = None
         if config.solver is not SolverKind.RTI and config.rti_backup:
-            self._backup = shared_problem(replace(config, solver=SolverKind.RTI), self.envelope)
+            rti = replace(config, solver=SolverKind.RTI)
+            self._backup = shared_problem(rti, self.envelope, use)
         self._previous: np.ndarray | None = None
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
         self._last_command = (0.0, 0.0)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the NLP's functions run compiled (else in CasADi's interpreter)."""
+        return self._problem.compiled
 
     def reset(self) -> None:
         """Forget the warm start and the last command."""
@@ -89,11 +191,12 @@ class MpcController:
         self._last_command = (0.0, 0.0)
 
     def theta_in_use(self, theta: EnvelopeParameters) -> EnvelopeParameters:
-        """The parameters this variant plans with."""
-        friction = (
-            theta.friction_coeff if self.config.adapt_friction else self.config.nominal_friction
+        """The parameters this variant plans with (the nominal ones where it does not adapt)."""
+        config, flags = self.config, self.flags
+        friction = theta.friction_coeff if flags.adapt_friction else config.nominal_friction
+        observability = (
+            theta.observability if flags.adapt_visibility else config.nominal_observability
         )
-        observability = theta.observability if self.config.adapt_visibility else 1.0
         return EnvelopeParameters(friction, observability)
 
     def _stage_curvatures(
@@ -190,23 +293,24 @@ class MpcController:
         used = self.theta_in_use(theta)
         config, problem = self.config, self._problem
         x0, parameters = self.problem_inputs(observation, used)
-        if not np.isfinite(x0).all():
-            return self._fallback(observation, used, start, "observation is not finite")
+        bad_data = implausible_problem_data(x0, parameters, problem.layout)
+        if bad_data:
+            self._previous, self._multipliers = None, None
+            return self._fallback(observation, used, start, bad_data)
         guess = self._initial_guess(x0)
-        attempt = self._solve(problem, config.solver, guess, parameters, x0, used)
-        if attempt is None and self._backup is not None:
-            attempt = self._solve(self._backup, SolverKind.RTI, guess, parameters, x0, used)
-        if isinstance(attempt, str):
-            return self._fallback(observation, used, start, attempt)
-        if attempt is None or not attempt.usable:
-            reason = "no usable solution" if attempt is None else attempt.reason
-            iterations = 0 if attempt is None else attempt.iterations
-            status = "failed" if attempt is None else attempt.status
-            return self._fallback(observation, used, start, reason, iterations, status)
+        attempt = self._solve(problem, guess, parameters, x0, used)
+        if not attempt.usable and self._backup is not None:
+            attempt = self._solve(self._backup, guess, parameters, x0, used)
+        if attempt.keeps_iterate:
+            self._previous, self._multipliers = attempt.solution, attempt.multipliers
+        else:
+            self._previous, self._multipliers = None, None
+        if not attempt.usable:
+            return self._fallback(
+                observation, used, start, attempt.reason, attempt.iterations, attempt.status
+            )
         solution, constraints = attempt.solution, attempt.constraints
         iterations, status = attempt.iterations, attempt.status
-        self._previous = solution
-        self._multipliers = attempt.multipliers
         late = time.perf_counter() - start > config.time_budget_s
         if late and config.enforce_time_budget:
             # Too late for this control period: the plan is kept as the next warm start, but
@@ -234,13 +338,14 @@ class MpcController:
     def _solve(
         self,
         problem: MpcProblem,
-        solver: SolverKind,
         guess: np.ndarray,
         parameters: np.ndarray,
         x0: np.ndarray,
         theta: EnvelopeParameters,
-    ) -> _Attempt | str | None:
-        """One solver call. Returns the attempt, an error message, or None if unusable."""
+    ) -> SolveAttempt:
+        """One solver call of ``problem`` (the primary or its RTI backup); changes no state."""
+        backup = problem is self._backup
+        rti = backup or self.config.solver is SolverKind.RTI
         arguments = {
             "x0": guess,
             "p": parameters,
@@ -249,43 +354,37 @@ class MpcController:
             "lbg": problem.lbg,
             "ubg": problem.ubg,
         }
-        if self._multipliers is not None and problem is self._problem:
+        if self._multipliers is not None and not backup:
             arguments["lam_x0"], arguments["lam_g0"] = self._shifted_multipliers()
         try:
             result = problem.solver(**arguments)
             stats = problem.solver.stats()
         except RuntimeError as error:
-            return f"solver error: {error}"
+            return _error_attempt(f"solver error: {error}", rti, backup)
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
         lam_g = np.asarray(result["lam_g"]).ravel()
-        if problem is self._backup:
+        if backup:
             lam_g[problem.dynamics_rows] *= -1.0  # its gap rows carry the opposite sign
         multipliers = (np.asarray(result["lam_x"]).ravel(), lam_g)
         excess = np.maximum(problem.lbg - constraints, constraints - problem.ubg)
         # A converging solver must deliver a consistent plan. A real-time iteration is inexact
         # by design: its first action is checked on the initial state and steering rate, and
         # its (linearised) friction circle is enforced exactly by projection.
-        rti = solver is SolverKind.RTI
         checked = problem.rti_checked_rows if rti else problem.hard_rows
         violation = float(np.max(excess[checked], initial=0.0))
         status = str(stats.get("return_status", "unknown"))
-        if rti and problem is self._backup:
+        if backup:
             status = f"rti backup ({status})"
         finite = bool(np.isfinite(solution).all())
         usable = finite and (bool(stats.get("success", False)) or violation < FEASIBILITY_TOL)
         accel, steer = float(solution[NX]), float(solution[NX + 1])
         if usable and rti:
             accel, steer = self._onto_friction_circle(accel, steer, x0, theta)
-        if not usable and rti and finite:
-            # A real-time iteration keeps improving its iterate from step to step.
-            self._previous, self._multipliers = solution, multipliers
-        elif not usable:
-            self._previous, self._multipliers = None, None
-            if self._backup is not None and problem is self._problem:
-                return None  # let the backup try
-        return _Attempt(
-            usable=usable,
+        return SolveAttempt(
+            kind=AttemptKind.USABLE if usable else AttemptKind.UNUSABLE,
+            rti=rti,
+            backup=backup,
             solution=solution,
             constraints=constraints,
             multipliers=multipliers,

@@ -16,66 +16,29 @@ stage, in order: the dynamics ``x_{k+1} - F(x_k, u_k) = 0`` (sign flipped for HP
 initial state at k = 0), the
 rate limits, the cornering and path-demand slacks, and, with the envelope on, the hard friction
 circle and the softened RSS and lateral rows (the same :func:`envelope_terms` as the monitor).
+Each row is named after its kind and stage (``dyn3_v``, ``fric3``, ``rss3``); the row sets the
+controller reads are derived from those names. The solver options and the compiled libraries
+are in :mod:`vlm_case.control.mpc.solvers`.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import os
-import warnings
 from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import CompileError, CompileMode, compile_cached
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.control.mpc.layout import CONTROL, NU, NX, SCALARS, STATE, ParameterLayout
+from vlm_case.control.mpc.solvers import make_solver, solver_options
 from vlm_case.envelope.casadi_twin import CASADI
 from vlm_case.envelope.envelope import envelope_terms
 from vlm_case.envelope.longitudinal import observability_margin_m
 from vlm_case.envelope.params import EnvelopeConfig
-
-NX = 8
-NU = 7
-STATE = ("e_y", "e_psi", "v", "s", "dv", "a_act", "a_prev", "delta_prev")
-CONTROL = ("a", "delta", "slack_lon", "slack_left", "slack_right", "corner", "path")
-
-
-@dataclass(frozen=True)
-class ParameterLayout:
-    """Where each parameter sits in the NLP's parameter vector."""
-
-    horizon: int
-
-    @property
-    def size(self) -> int:
-        return NX + 2 * self.horizon + 6
-
-    def pack(
-        self,
-        x0: np.ndarray,
-        curvature: np.ndarray,
-        curvature_max: np.ndarray,
-        friction: float,
-        observability: float,
-        speed_ref: float,
-        lead_flag: float,
-        follow_flag: float,
-        lane_width: float,
-    ) -> np.ndarray:
-        """The parameter vector for one solve."""
-        return np.concatenate(
-            [
-                x0,
-                curvature,
-                curvature_max,
-                [friction, observability, speed_ref, lead_flag, follow_flag, lane_width],
-            ]
-        )
 
 
 @dataclass(frozen=True)
@@ -211,18 +174,24 @@ def _dynamics(x: Any, u: Any, curvature: Any, config: MpcConfig, wheelbase_m: fl
 
 
 @functools.lru_cache(maxsize=16)
-def shared_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
-    """:func:`build_problem`, built once per process for each (config, envelope).
+def shared_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool) -> MpcProblem:
+    """:func:`build_problem`, built once per process for each (config, envelope, flag).
 
     A sweep builds a fresh controller for every run; building and loading the compiled
     solver each time cost ~0.3 s per problem. Solvers are called one at a time, so
     controllers of the same configuration can share one.
     """
-    return build_problem(config, envelope)
+    return build_problem(config, envelope, use_envelope)
 
 
-def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
-    """Build the NLP solver for one MPC configuration (see module docstring)."""
+def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool) -> MpcProblem:
+    """Build the NLP solver for one MPC configuration (see module docstring).
+
+    Args:
+        config: horizon, weights, limits and solver.
+        envelope: the envelope parameters (smoothed for the solver by ``config``).
+        use_envelope: impose U_safe's rows (Base MPC has none).
+    """
     n = config.horizon_steps
     weights = config.weights
     rows = config.envelope_for_mpc(envelope)
@@ -232,7 +201,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
     curvature = p[NX : NX + n]
     curvature_max = p[NX + n : NX + 2 * n]
     friction, observability, speed_ref, lead_flag, follow_flag, lane_width = (
-        p[NX + 2 * n + i] for i in range(6)
+        p[layout.scalar(name)] for name in SCALARS
     )
     limit = rows.friction_margin * friction * rows.gravity_mps2
     path_limit = (1.0 + config.path_demand_tolerance) * limit
@@ -335,7 +304,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         )
         add(path - (a_act**2 + demand**2 - path_limit**2), 0.0, inf, f"path{k}")
         # 4. The envelope: friction circle hard, RSS and lateral rows softened.
-        if config.use_envelope:
+        if use_envelope:
             terms = envelope_terms(
                 lateral_offset_m=e_y,
                 heading_error_rad=e_psi,
@@ -378,17 +347,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
 
     nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
     circle = (circle_rows, ca.vertcat(*circle_terms)) if circle_rows else None
-    plugin, options = _solver_options(config, equality, stage_rows, residual, circle, nlp)
-    solver = ca.nlpsol("case_mpc", plugin, nlp, options)
-    compiled = False
-    if config.compile_mode is not CompileMode.INTERPRETED:
-        try:
-            solver = _compiled(solver, plugin, options)
-            compiled = True
-        except CompileError as error:
-            if config.compile_mode is CompileMode.COMPILED:
-                raise
-            warnings.warn(f"MPC runs interpreted (slower): {error}", stacklevel=2)
+    plugin, options = solver_options(config, equality, stage_rows, residual, circle, nlp)
+    solver, compiled = make_solver(nlp, plugin, options, config.compile_mode)
     return MpcProblem(
         solver=solver,
         lbx=np.asarray(lbx),
@@ -401,114 +361,3 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig) -> MpcProblem:
         constraint_stages=tuple(stages),
         compiled=compiled,
     )
-
-
-def _solver_options(
-    config: MpcConfig,
-    equality: list[bool],
-    stage_rows: list[int],
-    residual: Any,
-    circle: tuple[list[int], Any] | None,
-    nlp: dict[str, Any],
-) -> tuple[str, dict[str, Any]]:
-    """The CasADi plugin and its options for the configured solver."""
-    n = config.horizon_steps
-    if config.solver is SolverKind.FATROP:
-        return "fatrop", {
-            "expand": True,
-            "structure_detection": "auto",
-            "equality": equality,
-            "print_time": False,
-            "calc_lam_p": False,
-            "fatrop": {
-                "print_level": 0,
-                "max_iter": config.max_iterations,
-                "tol": config.tolerance,
-                "mu_init": config.mu_init,
-            },
-        }
-    if config.solver is SolverKind.RTI:
-        # Real-time iteration: one SQP step per control step from the shifted previous
-        # solution. The QP uses a Gauss-Newton Hessian (positive semi-definite): 2 J_r^T J_r
-        # of the cost residuals, optionally plus the friction circle's term below. HPIPM's
-        # Riccati-based interior point solves it; it needs the stage structure spelled out.
-        decision = nlp["x"]
-        jacobian = ca.jacobian(residual, decision)
-        objective_weight = ca.SX.sym("lam_f")
-        multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
-        hessian = 2.0 * objective_weight * (jacobian.T @ jacobian)
-        if circle is not None and config.rti_circle_weight_cap > 0.0:
-            # Generalised Gauss-Newton on the circle rows q_1^2 + q_2^2 - r^2 <= 0: each adds
-            # 2 max(lambda, 0) J_q^T J_q, positive semi-definite, so the QP stays convex.
-            rows, terms = circle
-            bounded = ca.fmin(ca.fmax(multipliers[rows], 0.0), config.rti_circle_weight_cap)
-            weights = ca.repmat(bounded.T, 2, 1).reshape((-1, 1))
-            circle_jacobian = ca.jacobian(terms, decision)
-            hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
-        gauss_newton = ca.Function(
-            "gauss_newton",
-            [decision, nlp["p"], objective_weight, multipliers],
-            [hessian],
-            ["x", "p", "lam_f", "lam_g"],
-            ["hess_gamma_x_x"],
-        )
-        return "sqpmethod", {
-            "hess_lag": gauss_newton,
-            "expand": True,
-            "qpsol": "hpipm",
-            "max_iter": 1,
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "print_time": False,
-            "calc_lam_p": False,
-            "error_on_fail": False,
-            "convexify_strategy": "regularize",
-            "convexify_margin": 1e-6,  # only lifts the singular directions of J^T J
-            "qpsol_options": {
-                "N": n,
-                "nx": [NX] * (n + 1),
-                "nu": [NU] * n + [0],
-                "ng": stage_rows,
-                "error_on_fail": False,
-                "hpipm": {
-                    "iter_max": config.qp_max_iterations,
-                    "mode": config.qp_mode,
-                    "warm_start": 1,
-                },
-            },
-        }
-    return "ipopt", {
-        "expand": True,
-        "print_time": False,
-        "calc_lam_p": False,
-        "ipopt": {
-            "print_level": 0,
-            "sb": "yes",
-            "max_iter": config.max_iterations,
-            "tol": config.tolerance,
-            "mu_init": config.mu_init,
-            "warm_start_init_point": "yes",
-            "warm_start_bound_push": 1e-6,
-            "warm_start_mult_bound_push": 1e-6,
-        },
-    }
-
-
-def _compiled(solver: ca.Function, plugin: str, options: dict[str, Any]) -> ca.Function:
-    """The same solver over its NLP functions compiled to C (cached; see vlm_case.codegen)."""
-    hessian = options.get("hess_lag")
-
-    def generate(folder: Path) -> Path:
-        generator = ca.CodeGenerator("mpc_nlp.c", {"with_header": False})
-        generator.add(solver.oracle())
-        for name in solver.get_function():  # a user Hessian is among them, under its name
-            generator.add(solver.get_function(name))
-        generator.generate(f"{folder}{os.sep}")
-        return folder / "mpc_nlp.c"
-
-    library = str(compile_cached(generate, "mpc", ("-O1",), "compiling the MPC's NLP functions"))
-    loaded = {key: value for key, value in options.items() if key != "expand"}
-    if hessian is not None:
-        loaded["hess_lag"] = ca.external(hessian.name(), library)
-    return ca.nlpsol(solver.name(), plugin, library, loaded)

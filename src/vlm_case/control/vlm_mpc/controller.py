@@ -18,7 +18,6 @@ lead at constant speed, decisions a_k,
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -27,72 +26,8 @@ import numpy as np
 from vlm_case.context.labels import SceneContext, TimeOfDay, Weather
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
-from vlm_case.control.pure_pursuit import (
-    PositionSource,
-    PurePursuitParameters,
-    follow_lane_steer_rad,
-)
-from vlm_case.validation import require_non_negative, require_positive
-
-
-@dataclass(frozen=True, slots=True)
-class VlmMpcChoice:
-    """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
-
-    speed_weight: float = 1.0
-    accel_weight: float = 1.0
-    headway_weight: float = 0.5
-    speed_factor: float = 1.0
-    headway_s: float = 2.6
-
-    def __post_init__(self) -> None:
-        for name in ("speed_weight", "accel_weight", "headway_weight"):
-            require_non_negative(name, getattr(self, name))
-        require_positive("speed_factor", self.speed_factor)
-        require_positive("headway_s", self.headway_s)
-
-
-@dataclass(frozen=True, slots=True)
-class VlmMpcTable:
-    """Context -> choice: clear days keep the defaults; rain, fog and night lengthen the
-    headway a little. No entry looks at the road surface: VLM-MPC has no friction model."""
-
-    clear_day: VlmMpcChoice = field(default_factory=VlmMpcChoice)
-    adverse_weather: VlmMpcChoice = field(
-        default_factory=lambda: VlmMpcChoice(headway_s=2.8, speed_factor=0.95)
-    )
-    night: VlmMpcChoice = field(default_factory=lambda: VlmMpcChoice(headway_s=2.7))
-
-    def choose(self, weather: Weather, time_of_day: TimeOfDay) -> VlmMpcChoice:
-        """The choice for a weather and time of day."""
-        if weather is not Weather.CLEAR:
-            return self.adverse_weather
-        if time_of_day is TimeOfDay.NIGHT:
-            return self.night
-        return self.clear_day
-
-
-@dataclass(frozen=True, slots=True)
-class VlmMpcConfig:
-    """VLM-MPC's fixed settings (the published ones as defaults)."""
-
-    horizon_steps: int = 20
-    step_s: float = 0.2
-    standstill_m: float = 4.2
-    min_headway_s: float = 1.0
-    accel_min_mps2: float = -3.0
-    accel_max_mps2: float = 2.5
-    accel_rate_weight: float = 1.0
-    accel_lag_s: float = 0.2
-    slack_weight: float = 1e4
-    follow_range_m: float = 120.0
-    table: VlmMpcTable = field(default_factory=VlmMpcTable)
-
-    def __post_init__(self) -> None:
-        for name in ("step_s", "min_headway_s", "accel_max_mps2", "accel_lag_s", "follow_range_m"):
-            require_positive(name, getattr(self, name))
-        require_positive("-accel_min_mps2", -self.accel_min_mps2)
-        require_non_negative("standstill_m", self.standstill_m)
+from vlm_case.control.pure_pursuit import PositionSource, follow_lane_steer_rad
+from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 
 
 class VlmMpcController:
@@ -112,7 +47,6 @@ class VlmMpcController:
     def __init__(self, route: PositionSource, config: VlmMpcConfig | None = None) -> None:
         self._route = route
         self.config = config if config is not None else VlmMpcConfig()
-        self._steering = PurePursuitParameters()
         self._weather = Weather.CLEAR
         self._time = TimeOfDay.DAY
         self._solver = self._build()
@@ -131,11 +65,12 @@ class VlmMpcController:
         n, dt = c.horizon_steps, c.step_s
         accel = ca.MX.sym("a", n)
         slack = ca.MX.sym("sigma", n)
-        # v0, gap0, v_lead, a_act0, a_prev, v_des, headway, follow flag, headway weight
-        p = ca.MX.sym("p", 9)
+        # v0, gap0, v_lead, a_act0, a_prev, v_des, headway, follow flag, and the choice's
+        # speed, headway and acceleration weights
+        p = ca.MX.sym("p", 11)
         v, gap, a_act = p[0], p[1], p[3]
         v_lead, a_prev, v_des, headway, follow = p[2], p[4], p[5], p[6], p[7]
-        speed_w, accel_w, headway_w = 1.0, 1.0, p[8]
+        speed_w, headway_w, accel_w = p[8], p[9], p[10]
         cost = ca.MX(0.0)
         rows = []
         for k in range(n):
@@ -176,7 +111,9 @@ class VlmMpcController:
             v_des,
             choice.headway_s,
             float(follow),
+            choice.speed_weight,
             choice.headway_weight,
+            choice.accel_weight,
         ]
         n = c.horizon_steps
         lower = np.concatenate([np.full(n, c.accel_min_mps2), np.zeros(n)])
@@ -192,7 +129,7 @@ class VlmMpcController:
             accel, fallback, reason = c.accel_min_mps2, True, "QP returned a non-finite action"
         accel = min(max(accel, c.accel_min_mps2), c.accel_max_mps2)
         self._last_accel = accel
-        steer = follow_lane_steer_rad(self._route, observation, self._steering)
+        steer = follow_lane_steer_rad(self._route, observation, c.steering)
         return ControlOutput(
             accel_mps2=accel,
             steer_rad=steer,

@@ -1,9 +1,10 @@
-"""One closed-loop run: plant at 1 kHz, controller at 20 Hz, context every 2 s, one outcome.
+"""The world of one run, stepped one control period at a time (plant 1 kHz, control 20 Hz).
 
 The simulator clock drives everything, so a run is the same for a seed on any machine. Each
 control period the loop reads the context source (refreshed every ``context_period_s``),
-maps it to theta, builds the observation (with the seed's sensor noise), asks the controller
-for an action, checks it, applies the termination rules and advances the plant and the lead:
+maps it to theta, builds the observation (with the seed's sensor noise), and, given the
+controller's action, checks it, records the step, applies the termination rules and advances
+the plant and the lead:
 
     observation, theta = loop.observe()          # context -> theta, pose, lead, preview
     output = controller.act(observation, theta)
@@ -13,132 +14,26 @@ for an action, checks it, applies the termination rules and advances the plant a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from vlm_case.config import VlmCaseConfig
 from vlm_case.context.labels import SceneContext
-from vlm_case.context.mapping import (
-    EnvelopeParameters,
-    MappingConfig,
-    most_conservative_parameters,
-    to_parameters,
-)
+from vlm_case.context.mapping import EnvelopeParameters, most_conservative_parameters, to_parameters
 from vlm_case.context.sources import ContextSource, OracleContextSource
-from vlm_case.control.base import ContextAware, Controller, ControlOutput, Observation
+from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
-from vlm_case.envelope.params import EnvelopeConfig
-from vlm_case.loop.metrics import RunMetrics, compute_metrics, time_to_collision_s
+from vlm_case.loop.log_schema import LogRecorder
+from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
 from vlm_case.loop.outcome import Outcome, StepFacts, classify_step
-from vlm_case.loop.settings import EpisodeConfig
+from vlm_case.loop.result import EpisodeResult
 from vlm_case.sim.lead import LeadVehicle
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import Scenario
 from vlm_case.sim.vehicle import initial_state
 from vlm_case.sim.vehicle_params import VehicleParameters
-
-FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class EpisodeResult:
-    """A finished run: its outcome, metrics and per-step log.
-
-    Attributes:
-        scenario: what was driven.
-        controller: the controller's name.
-        context_source: the context source's name.
-        seed: the run's seed.
-        outcome: the one outcome label.
-        reason: a sentence on why the run ended.
-        metrics: the run's metrics.
-        route_name: the course driven.
-        route_start_s_m: course arc length where the mapped route begins.
-        route_end_s_m: course arc length where it ends.
-        log: per-step columns (arrays of equal length).
-    """
-
-    scenario: Scenario
-    controller: str
-    context_source: str
-    seed: int
-    outcome: Outcome
-    reason: str
-    metrics: RunMetrics
-    route_name: str
-    route_start_s_m: float
-    route_end_s_m: float
-    log: dict[str, FloatArray] = field(repr=False)
-
-    def summary(self) -> dict[str, Any]:
-        """The run summary (what ``summary.json`` holds)."""
-        return {
-            "scenario_id": self.scenario.scenario_id,
-            "route": self.route_name,
-            "route_start_s_m": self.route_start_s_m,
-            "route_end_s_m": self.route_end_s_m,
-            "town": self.scenario.town,
-            "condition": self.scenario.condition_id,
-            "group": str(self.scenario.group),
-            "target_speed_mps": self.scenario.target_speed_mps,
-            "lead_speed_mps": None if self.scenario.lead is None else self.scenario.lead.speed_mps,
-            "controller": self.controller,
-            "context_source": self.context_source,
-            "seed": self.seed,
-            "outcome": str(self.outcome),
-            "reason": self.reason,
-            **self.metrics.to_json(),
-        }
-
-
-LOG_COLUMNS = (
-    "time_s",
-    "s_m",
-    "x_m",
-    "y_m",
-    "yaw_rad",
-    "lateral_offset_m",
-    "heading_error_rad",
-    "speed_mps",
-    "gap_m",
-    "relative_speed_mps",
-    "ttc_s",
-    "mu_true",
-    "mu_used",
-    "o_f_used",
-    "accel_cmd_mps2",
-    "steer_cmd_rad",
-    "accel_applied_mps2",
-    "steer_applied_rad",
-    "friction_usage",
-    "footprint_clearance_m",
-    "lane_width_m",
-    "lead_s_m",
-    "lead_x_m",
-    "lead_y_m",
-    "lead_speed_mps",
-    "solve_time_s",
-    "iterations",
-    "slack_used",
-    "fallback",
-)
-"""Columns of the per-step log, in order."""
-
-
-class _Recorder:
-    def __init__(self) -> None:
-        self.rows: dict[str, list[float]] = {name: [] for name in LOG_COLUMNS}
-
-    def add(self, **values: float) -> None:
-        for name in LOG_COLUMNS:
-            self.rows[name].append(float(values[name]))
-
-    def arrays(self) -> dict[str, FloatArray]:
-        return {name: np.asarray(values, dtype=np.float64) for name, values in self.rows.items()}
 
 
 def _action_problem(output: ControlOutput, vehicle: VehicleParameters) -> str:
@@ -158,23 +53,14 @@ def _action_problem(output: ControlOutput, vehicle: VehicleParameters) -> str:
     return ""
 
 
-@dataclass(frozen=True)
-class LoopSetup:
-    """Everything a run is built from besides the scenario and seed (defaults from SPEC)."""
-
-    config: EpisodeConfig = field(default_factory=EpisodeConfig)
-    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
-    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
-    mapping: MappingConfig = field(default_factory=MappingConfig)
-
-
 class ClosedLoop:
     """The world of one run, stepped one control period at a time.
 
     ``observe()`` gives the controller's observation and the theta in force; ``apply()``
     checks an action, records the step, applies the termination rules and, if the run goes
-    on, advances the plant and the lead. :func:`run_episode` and the Gymnasium environment
-    both drive this object.
+    on, advances the plant and the lead. Build it with :func:`vlm_case.loop.compose.compose_run`
+    (or ``compose_loop``), which the command line, the Gymnasium environment and the sweeps
+    share.
     """
 
     def __init__(
@@ -182,18 +68,18 @@ class ClosedLoop:
         scenario: Scenario,
         *,
         seed: int = 0,
-        setup: LoopSetup | None = None,
+        config: VlmCaseConfig | None = None,
         context_source: ContextSource | None = None,
         route: Route | None = None,
     ) -> None:
         self.scenario = scenario
         self.seed = seed
-        self.setup = setup if setup is not None else LoopSetup()
+        self.config = config if config is not None else VlmCaseConfig()
         self.source = (
             context_source if context_source is not None else OracleContextSource(scenario.context)
         )
         self.route = route if route is not None else load_route(scenario.town)
-        settings, vehicle = self.setup.config, self.setup.vehicle
+        settings, vehicle = self.config.loop, self.config.vehicle
         self._rng = np.random.default_rng(seed)
         # 1. Both vehicles at rest on the run-up; the lead starts ahead by the start gap.
         self.plant = Plant(vehicle, dt_s=settings.plant_dt_s, period_s=settings.control_period_s)
@@ -222,10 +108,10 @@ class ClosedLoop:
         nominal_time = (self.route.route_end_s_m - start_s) / scenario.target_speed_mps
         self.max_time_s = settings.timeout_factor * nominal_time + 30.0
         self._preview = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
-        self.theta = most_conservative_parameters(self.setup.mapping)
+        self.theta = most_conservative_parameters(self.config.mapping)
         self.context: SceneContext | None = None
         self._next_context_s = 0.0
-        self._recorder = _Recorder()
+        self._recorder = LogRecorder()
         self.time_s = 0.0
         self.s_m = start_s
         self.outcome: Outcome | None = None
@@ -241,12 +127,12 @@ class ClosedLoop:
 
     def observe(self) -> tuple[Observation, EnvelopeParameters]:
         """The observation (with sensor noise) and the theta in force at this step."""
-        settings, rng = self.setup.config, self._rng
+        settings, rng = self.config.loop, self._rng
         # 2. Context on the simulator clock (the oracle answers at once; others may not).
         if self.time_s >= self._next_context_s - 1e-9:
             context = self.source.context_at(self.time_s)
             if context is not None:
-                self.theta = to_parameters(context, self.setup.mapping)
+                self.theta = to_parameters(context, self.config.mapping)
                 self.context = context
             self._next_context_s += settings.context_period_s
         # 3. Lane-frame pose, lead, preview.
@@ -282,7 +168,7 @@ class ClosedLoop:
         """Record the step, apply the termination rules, and advance if the run goes on."""
         if self.outcome is not None:
             raise RuntimeError("the run has ended; build a new ClosedLoop")
-        vehicle, envelope = self.setup.vehicle, self.setup.envelope
+        vehicle, envelope = self.config.vehicle, self.config.envelope
         state, pose = self.plant.state, self._pose
         problem = _action_problem(output, vehicle)
         mu_true = self.scenario.friction.at(self.s_m)
@@ -326,10 +212,11 @@ class ClosedLoop:
             lead_x_m=lead_x,
             lead_y_m=lead_y,
             lead_speed_mps=lead_speed,
-            solve_time_s=output.diagnostics.solve_time_s,
-            iterations=output.diagnostics.iterations,
-            slack_used=output.diagnostics.slack_used,
-            fallback=float(output.diagnostics.fallback),
+            solve_time_s=float(output.diagnostics.solve_time_s),
+            iterations=int(output.diagnostics.iterations),
+            slack_used=float(output.diagnostics.slack_used),
+            fallback=bool(output.diagnostics.fallback),
+            solver_status=output.diagnostics.status,
         )
         # 4. A bad action is never integrated: the run ends as a controller fault.
         if problem:
@@ -353,10 +240,12 @@ class ClosedLoop:
         if self.time_s >= self.max_time_s:
             return self._finish(Outcome.TIMEOUT, f"no outcome after {self.max_time_s:.0f} s")
         # 5. Advance the world by one control period.
-        self.plant.advance(output.steer_rad, output.accel_mps2, mu_true)
+        self.plant.advance(
+            steer_rad=output.steer_rad, accel_mps2=output.accel_mps2, friction=mu_true
+        )
         if self.lead is not None:
-            self.lead.advance(self.setup.config.control_period_s)
-        self.time_s += self.setup.config.control_period_s
+            self.lead.advance(self.config.loop.control_period_s)
+        self.time_s += self.config.loop.control_period_s
         return None
 
     def _finish(self, outcome: Outcome, reason: str) -> Outcome:
@@ -371,46 +260,15 @@ class ClosedLoop:
         lane_width = np.asarray(self.route.lane_width_at(log["s_m"]), dtype=np.float64)
         return EpisodeResult(
             scenario=self.scenario,
+            config=self.config,
             controller=controller_name,
             context_source=self.source.name,
             seed=self.seed,
             outcome=self.outcome,
             reason=self.reason,
-            metrics=compute_metrics(log, lane_width, self.setup.vehicle.width_m),
+            metrics=compute_metrics(log, lane_width, self.config.vehicle.width_m),
             route_name=self.route.name,
             route_start_s_m=self.route.route_start_s_m,
             route_end_s_m=self.route.route_end_s_m,
             log=log,
         )
-
-
-def run_episode(
-    scenario: Scenario,
-    controller: Controller,
-    *,
-    seed: int = 0,
-    setup: LoopSetup | None = None,
-    context_source: ContextSource | None = None,
-    route: Route | None = None,
-) -> EpisodeResult:
-    """Drive one scenario with one controller until an outcome.
-
-    Args:
-        scenario: town, condition, speeds and lead.
-        controller: anything implementing :class:`~vlm_case.control.base.Controller`.
-        seed: seeds the initial jitter and the sensor noise.
-        setup: loop, vehicle, envelope and mapping parameters (SPEC defaults if omitted).
-        context_source: where the context comes from (the oracle by default).
-        route: the course (the scenario's town by default).
-    """
-    loop = ClosedLoop(scenario, seed=seed, setup=setup, context_source=context_source, route=route)
-    controller.reset()
-    reader = controller if isinstance(controller, ContextAware) else None
-    told: SceneContext | None = None
-    while True:
-        observation, theta = loop.observe()
-        if reader is not None and loop.context is not None and loop.context != told:
-            told = loop.context
-            reader.set_context(told)
-        if loop.apply(controller.act(observation, theta)) is not None:
-            return loop.result(controller.name)

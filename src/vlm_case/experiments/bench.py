@@ -13,19 +13,22 @@ from __future__ import annotations
 
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from vlm_case.config import VlmCaseConfig
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlOutput, Observation
-from vlm_case.control.mpc.config import MpcConfig, SolverKind
+from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.mpc.controller import MpcController
-from vlm_case.control.mpc.variants import make_mpc
-from vlm_case.loop.episode import run_episode
-from vlm_case.sim.route import load_route
+from vlm_case.loop.compose import compose_run
+from vlm_case.loop.controllers import build_controller
 from vlm_case.sim.scenario import make_scenario
+
+_NO_ROUTE: Any = None
+"""The MPC reads the road from its observations, not from a route."""
 
 
 class _Recorder:
@@ -68,25 +71,38 @@ class SolverReport:
         return dict(self.__dict__)
 
 
+def _with_solver(config: VlmCaseConfig, solver: SolverKind) -> VlmCaseConfig:
+    """``config`` driving CASE-MPC with ``solver`` (IPOPT as the converged reference)."""
+    mpc = replace(config.controller.mpc, solver=solver)
+    if solver is SolverKind.IPOPT:
+        # The reference: run to convergence, on its own.
+        mpc = replace(mpc, max_iterations=200, rti_backup=False)
+    return replace(config, controller=replace(config.controller, name="case-mpc", mpc=mpc))
+
+
 def record_episode(
-    town: str = "town04", condition: str = "C3", speed_kph: float = 90.0
+    config: VlmCaseConfig,
+    town: str = "town04",
+    condition: str = "C3",
+    speed_kph: float = 90.0,
 ) -> list[tuple[Observation, EnvelopeParameters]]:
     """The observations of one closed-loop CASE-MPC (fatrop) run."""
-    route = load_route(town)
-    recorder = _Recorder(make_mpc("case-mpc"))
-    run_episode(make_scenario(town, condition, speed_kph), recorder, route=route)
+    recording = _with_solver(config, SolverKind.FATROP)
+    scenario = make_scenario(town, condition, speed_kph, recording.mapping)
+    inner = build_controller(recording, _NO_ROUTE)
+    assert isinstance(inner, MpcController)
+    recorder = _Recorder(inner)
+    compose_run(recording, scenario, controller=recorder).drive()
     return list(recorder.steps)
 
 
 def replay(
-    steps: list[tuple[Observation, EnvelopeParameters]], solver: SolverKind
+    config: VlmCaseConfig, steps: list[tuple[Observation, EnvelopeParameters]], solver: SolverKind
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """Solve times (s), iterations, fallback flags, actions of one mode; compiled or not."""
-    config = MpcConfig(solver=solver)
-    if solver is SolverKind.IPOPT:
-        # The reference: run to convergence, on its own.
-        config = MpcConfig(solver=solver, max_iterations=200, rti_backup=False)
-    controller = make_mpc("case-mpc", config)
+    mode = _with_solver(config, solver)
+    controller = build_controller(mode, _NO_ROUTE)
+    assert isinstance(controller, MpcController)
     times, iterations, fallbacks, actions = [], [], [], []
     for observation, theta in steps:
         start = time.perf_counter()
@@ -95,17 +111,24 @@ def replay(
         iterations.append(output.diagnostics.iterations)
         fallbacks.append(output.diagnostics.fallback)
         actions.append((output.accel_mps2, output.steer_rad))
-    compiled = controller._problem.compiled
+    compiled = controller.compiled
     return np.array(times), np.array(iterations), np.array(fallbacks), np.array(actions), compiled
 
 
 def benchmark_solvers(
+    config: VlmCaseConfig | None = None,
     steps: list[tuple[Observation, EnvelopeParameters]] | None = None,
 ) -> dict[str, Any]:
-    """Replay the recorded episode through every solver mode (see module docstring)."""
-    recorded = steps if steps is not None else record_episode()
+    """Replay the recorded episode through every solver mode (see module docstring).
+
+    Args:
+        config: the configuration whose MPC settings are timed (the defaults if omitted).
+        steps: observations to replay (recorded here if omitted).
+    """
+    resolved = config if config is not None else VlmCaseConfig()
+    recorded = steps if steps is not None else record_episode(resolved)
     modes = (SolverKind.IPOPT, SolverKind.FATROP, SolverKind.RTI)
-    results = {kind: replay(recorded, kind) for kind in modes}
+    results = {kind: replay(resolved, recorded, kind) for kind in modes}
     reference = results[SolverKind.IPOPT][3]
     reference_ok = ~results[SolverKind.IPOPT][2]
     reports = []

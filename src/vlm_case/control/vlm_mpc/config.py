@@ -1,0 +1,82 @@
+"""VLM-MPC's settings and its context-to-parameter table (readable without CasADi)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vlm_case.context.labels import TimeOfDay, Weather
+from vlm_case.control.pure_pursuit import PurePursuitParameters
+from vlm_case.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcChoice:
+    """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
+
+    speed_weight: float = 1.0
+    accel_weight: float = 1.0
+    headway_weight: float = 0.5
+    speed_factor: float = 1.0
+    headway_s: float = 2.6
+
+    def __post_init__(self) -> None:
+        for name in ("speed_weight", "accel_weight", "headway_weight"):
+            require_non_negative(name, getattr(self, name))
+        require_positive("speed_factor", self.speed_factor)
+        require_positive("headway_s", self.headway_s)
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcTable:
+    """Context -> choice: clear days keep the defaults; rain, fog and night lengthen the
+    headway a little. No entry looks at the road surface: VLM-MPC has no friction model."""
+
+    clear_day: VlmMpcChoice = field(default_factory=VlmMpcChoice)
+    adverse_weather: VlmMpcChoice = field(
+        default_factory=lambda: VlmMpcChoice(headway_s=2.8, speed_factor=0.95)
+    )
+    night: VlmMpcChoice = field(default_factory=lambda: VlmMpcChoice(headway_s=2.7))
+
+    def choose(self, weather: Weather, time_of_day: TimeOfDay) -> VlmMpcChoice:
+        """The choice for a weather and time of day."""
+        if weather is not Weather.CLEAR:
+            return self.adverse_weather
+        if time_of_day is TimeOfDay.NIGHT:
+            return self.night
+        return self.clear_day
+
+
+@dataclass(frozen=True, slots=True)
+class VlmMpcConfig:
+    """VLM-MPC's fixed settings (the published ones as defaults).
+
+    Attributes:
+        horizon_steps, step_s: the longitudinal QP's horizon.
+        standstill_m, min_headway_s: standstill distance and the hard minimum headway.
+        accel_min_mps2, accel_max_mps2: its acceleration limits (-3, 2.5).
+        accel_rate_weight, slack_weight: smoothness weight and the headway row's slack cost.
+        accel_lag_s: actuator lag in its prediction (derived from the vehicle in the tree).
+        follow_range_m: it follows a lead closer than this.
+        table: context -> desired speed factor, headway and weights.
+        steering: the pure-pursuit tracker that steers (its wheelbase derived from the
+            vehicle in the tree).
+    """
+
+    horizon_steps: int = 20
+    step_s: float = 0.2
+    standstill_m: float = 4.2
+    min_headway_s: float = 1.0
+    accel_min_mps2: float = -3.0
+    accel_max_mps2: float = 2.5
+    accel_rate_weight: float = 1.0
+    accel_lag_s: float = 0.2
+    slack_weight: float = 1e4
+    follow_range_m: float = 120.0
+    table: VlmMpcTable = field(default_factory=VlmMpcTable)
+    steering: PurePursuitParameters = field(default_factory=PurePursuitParameters)
+
+    def __post_init__(self) -> None:
+        for name in ("step_s", "min_headway_s", "accel_max_mps2", "accel_lag_s", "follow_range_m"):
+            require_positive(name, getattr(self, name))
+        require_positive("-accel_min_mps2", -self.accel_min_mps2)
+        require_non_negative("standstill_m", self.standstill_m)

@@ -1,0 +1,133 @@
+"""The one place a run is composed: a resolved configuration and a scenario in, a run out.
+
+The command line, the Gymnasium environment, the benchmarks and the experiment sweeps all
+build their runs here, so whatever the configuration says (envelope, vehicle, loop,
+controller and its solver) is what every part of the run uses, and what the run saves.
+
+    run = compose_run(config, scenario, seed=1)   # the loop and the controller it names
+    result = run.drive()                          # until one outcome
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vlm_case.config import VlmCaseConfig
+from vlm_case.context.labels import SceneContext
+from vlm_case.context.sources import ContextSource
+from vlm_case.control.base import ContextAware, Controller
+from vlm_case.loop.closed_loop import ClosedLoop
+from vlm_case.loop.controllers import build_controller
+from vlm_case.loop.result import EpisodeResult
+from vlm_case.sim.route import Route, load_route
+from vlm_case.sim.scenario import Scenario
+from vlm_case.validation import InvalidInputError
+
+
+@dataclass(frozen=True)
+class ComposedRun:
+    """A run ready to drive: the world and the controller that drives it."""
+
+    loop: ClosedLoop
+    controller: Controller
+
+    def drive(self) -> EpisodeResult:
+        """Step the loop with the controller until an outcome; the finished run's result.
+
+        A controller that reads the scene context itself (VLM-MPC) is told each new context
+        as the loop receives it.
+        """
+        loop, controller = self.loop, self.controller
+        controller.reset()
+        reader = controller if isinstance(controller, ContextAware) else None
+        told: SceneContext | None = None
+        while True:
+            observation, theta = loop.observe()
+            if reader is not None and loop.context is not None and loop.context != told:
+                told = loop.context
+                reader.set_context(told)
+            if loop.apply(controller.act(observation, theta)) is not None:
+                return loop.result(controller.name)
+
+
+def check_speeds(scenario: Scenario, config: VlmCaseConfig) -> None:
+    """Reject a scenario whose ego target or lead speed the vehicle cannot reach.
+
+    Raises:
+        InvalidInputError: a speed beyond ``config.vehicle.top_speed_mps``.
+    """
+    top = config.vehicle.top_speed_mps
+    speeds = {"target speed": scenario.target_speed_mps}
+    if scenario.lead is not None:
+        speeds["lead speed"] = scenario.lead.speed_mps
+    for what, speed in speeds.items():
+        if speed > top:
+            raise InvalidInputError(
+                f"{scenario.scenario_id}: {what} {3.6 * speed:.4g} km/h is beyond the "
+                f"vehicle's top speed ({3.6 * top:.4g} km/h, vehicle.top_speed_mps)"
+            )
+
+
+def compose_loop(
+    config: VlmCaseConfig,
+    scenario: Scenario,
+    *,
+    seed: int = 0,
+    route: Route | None = None,
+    context_source: ContextSource | None = None,
+) -> ClosedLoop:
+    """The world of one run without a controller (an agent acts, as in the Gymnasium env).
+
+    Args:
+        config: the resolved configuration.
+        scenario: town, condition, speeds and lead.
+        seed: seeds the initial jitter and the sensor noise.
+        route: the course (the scenario's town by default).
+        context_source: where the context comes from (the oracle of the scenario by default).
+    """
+    check_speeds(scenario, config)
+    course = route if route is not None else load_route(scenario.town)
+    return ClosedLoop(
+        scenario, seed=seed, config=config, context_source=context_source, route=course
+    )
+
+
+def compose_run(
+    config: VlmCaseConfig,
+    scenario: Scenario,
+    *,
+    seed: int = 0,
+    route: Route | None = None,
+    context_source: ContextSource | None = None,
+    controller: Controller | None = None,
+) -> ComposedRun:
+    """A run of ``scenario`` as ``config`` describes it (see :func:`compose_loop`).
+
+    Args:
+        controller: a controller of your own instead of the one ``config.controller`` names
+            (it then drives with whatever it was built with; the loop still uses ``config``).
+    """
+    loop = compose_loop(config, scenario, seed=seed, route=route, context_source=context_source)
+    driver = controller if controller is not None else build_controller(config, loop.route)
+    return ComposedRun(loop, driver)
+
+
+def run_episode(
+    scenario: Scenario,
+    controller: Controller | None = None,
+    *,
+    config: VlmCaseConfig | None = None,
+    seed: int = 0,
+    route: Route | None = None,
+    context_source: ContextSource | None = None,
+) -> EpisodeResult:
+    """Compose and drive one run (the defaults of SPEC where ``config`` is omitted)."""
+    resolved = config if config is not None else VlmCaseConfig()
+    return compose_run(
+        resolved,
+        scenario,
+        seed=seed,
+        route=route,
+        context_source=context_source,
+        controller=controller,
+    ).drive()

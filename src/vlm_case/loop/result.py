@@ -1,0 +1,72 @@
+"""A finished run as a value: what was driven, with which configuration, how it ended."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from vlm_case.config import VlmCaseConfig
+from vlm_case.loop.log_schema import LOG_SCHEMA_VERSION, RunLog
+from vlm_case.loop.metrics import RunMetrics
+from vlm_case.loop.outcome import Outcome
+from vlm_case.sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """A finished run: its outcome, metrics and per-step log.
+
+    Attributes:
+        scenario: what was driven.
+        config: the resolved configuration every part of the run used.
+        controller: the controller's name.
+        context_source: the context source's name.
+        seed: the run's seed.
+        outcome: the one outcome label.
+        reason: a sentence on why the run ended.
+        metrics: the run's metrics.
+        route_name: the course driven.
+        route_start_s_m: course arc length where the mapped route begins.
+        route_end_s_m: course arc length where it ends.
+        log: per-step columns (:data:`vlm_case.loop.log_schema.LOG_SCHEMA`).
+    """
+
+    scenario: Scenario
+    config: VlmCaseConfig
+    controller: str
+    context_source: str
+    seed: int
+    outcome: Outcome
+    reason: str
+    metrics: RunMetrics
+    route_name: str
+    route_start_s_m: float
+    route_end_s_m: float
+    log: RunLog = field(repr=False)
+
+    @property
+    def solver(self) -> str | None:
+        """The MPC solver mode the run used, or None for a controller without one."""
+        return self.config.controller.solver
+
+    def summary(self) -> dict[str, Any]:
+        """The run summary (what ``summary.json`` holds)."""
+        return {
+            "scenario_id": self.scenario.scenario_id,
+            "route": self.route_name,
+            "route_start_s_m": self.route_start_s_m,
+            "route_end_s_m": self.route_end_s_m,
+            "town": self.scenario.town,
+            "condition": self.scenario.condition_id,
+            "group": str(self.scenario.group),
+            "target_speed_mps": self.scenario.target_speed_mps,
+            "lead_speed_mps": None if self.scenario.lead is None else self.scenario.lead.speed_mps,
+            "controller": self.controller,
+            "solver": self.solver,
+            "context_source": self.context_source,
+            "seed": self.seed,
+            "outcome": str(self.outcome),
+            "reason": self.reason,
+            "log_schema_version": LOG_SCHEMA_VERSION,
+            **self.metrics.to_json(),
+        }
