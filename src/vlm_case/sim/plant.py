@@ -17,7 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import CompileError, CompileMode, compile_cached
+from vlm_case.codegen import CompileError, CompileMode, load_compiled
 from vlm_case.sim.vehicle import STATE_NAMES, FloatArray, PlantState, build_stepper
 from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import InvalidInputError, require_in_range
@@ -32,8 +32,10 @@ def compile_stepper(function: ca.Function) -> ca.Function:
         generator.generate(f"{folder}{os.sep}")
         return folder / "plant_step.c"
 
-    library = compile_cached(generate, "plants", ("-O2",))
-    return ca.external(function.name(), str(library))
+    def load(library: Path) -> ca.Function:
+        return ca.external(function.name(), str(library))
+
+    return load_compiled(generate, "plants", load, ("-O2",))
 
 
 class Plant:

@@ -19,7 +19,7 @@ from typing import Any
 
 import casadi as ca
 
-from vlm_case.codegen import CompileError, CompileMode, compile_cached
+from vlm_case.codegen import CompileError, CompileMode, load_compiled
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.layout import NU, NX
 
@@ -145,8 +145,11 @@ def _compiled(solver: ca.Function, plugin: str, options: dict[str, Any]) -> ca.F
         generator.generate(f"{folder}{os.sep}")
         return folder / "mpc_nlp.c"
 
-    library = str(compile_cached(generate, "mpc", ("-O1",), "compiling the MPC's NLP functions"))
     loaded = {key: value for key, value in options.items() if key != "expand"}
-    if hessian is not None:
-        loaded["hess_lag"] = ca.external(hessian.name(), library)
-    return ca.nlpsol(solver.name(), plugin, library, loaded)
+
+    def load(library: Path) -> ca.Function:
+        if hessian is not None:
+            loaded["hess_lag"] = ca.external(hessian.name(), str(library))
+        return ca.nlpsol(solver.name(), plugin, str(library), loaded)
+
+    return load_compiled(generate, "mpc", load, ("-O1",), "compiling the MPC's NLP functions")
