@@ -180,14 +180,27 @@ def load_yaml_text(text: str, source: str) -> Any:
         raise ConfigError(f"{source}: not valid YAML ({error})") from None
 
 
+def read_text_file(path: Path, what: str, error: type[ValueError] = ConfigError) -> str:
+    """The UTF-8 text of a user's file, or ``error`` naming the file and what is wrong.
+
+    Args:
+        path: the file.
+        what: what the file should be, for the message (e.g. "route file").
+        error: the exception type to raise.
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as problem:
+        raise error(
+            f"{path}: not a UTF-8 text file (byte {problem.start}); expected a {what}"
+        ) from None
+    except OSError as problem:
+        raise error(f"{path}: cannot read {what} ({problem.strerror})") from None
+
+
 def load_yaml_mapping(path: Path) -> dict[str, Any]:
     """Read a YAML file whose top level is a mapping; empty files give an empty mapping."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ConfigError(f"{path}: cannot read configuration file ({error.strerror})") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    text = read_text_file(path, "configuration file")
     data = load_yaml_text(text, str(path))
     if data is None:
         return {}

@@ -483,3 +483,45 @@ def test_duplicate_keys_in_a_config_file_exit_2(
     code, _, err = _run(capsys, ["--config", str(path), "config"])
     assert code == 2
     assert "duplicate key 'friction_margin' (line 3)" in err
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "fragment"),
+    [
+        ("--speed-mps", "1e160", "beyond any road vehicle's speed"),
+        ("--lead-speed-mps", "1e200", "beyond any road vehicle's speed"),
+        ("--gap-m", "1e300", "beyond any road distance"),
+    ],
+)
+def test_envelope_rejects_absurd_magnitudes(
+    capsys: pytest.CaptureFixture[str], flag: str, value: str, fragment: str
+) -> None:
+    values = {"--speed-mps": "25", "--gap-m": "60", "--lead-speed-mps": "25"}
+    values[flag] = value
+    argv = ["envelope", "--mu", "0.8", "--o-f", "1"]
+    for name, text in values.items():
+        argv += [name, text]
+    with pytest.raises(SystemExit) as caught:
+        _run(capsys, argv)
+    assert caught.value.code == 2
+    assert fragment in capsys.readouterr().err
+
+
+def test_a_route_csv_with_an_absurd_curvature_exits_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from vlm_case.sim.route import ROUTE_COLUMNS, load_route, write_route_csv
+
+    route = load_route("town03", run_up_m=0.0, extension_m=0.0)
+    samples = {name: np.array(getattr(route, name), dtype=float) for name in ROUTE_COLUMNS}
+    samples["curvature_1pm"][100:104] = 1e6
+    path = tmp_path / "absurd.csv"
+    write_route_csv(samples, path)
+    code, _, err = _run(
+        capsys,
+        f"run --town town03 --scenario N1 --speed-kph 40 --controller case-mpc "
+        f"--route-csv {path} --out {tmp_path / 'run'}",
+    )
+    assert code == 2
+    assert "is beyond any road" in err
+    assert not (tmp_path / "run").exists()

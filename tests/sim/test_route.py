@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vlm_case.sim.route import RouteError, load_route, read_route_csv, route_from_samples
+from vlm_case.sim.route import (
+    RouteError,
+    load_route,
+    load_route_csv,
+    read_route_csv,
+    route_from_samples,
+)
 
 TOWN03 = load_route("town03")
 TOWN04 = load_route("town04")
@@ -99,6 +106,10 @@ def _samples() -> dict[str, np.ndarray]:
         ("s_m", 5, 2.6, "uniform"),
         ("heading_rad", 7, 1.0, "heading disagrees"),
         ("lane_width_m", 3, 0.0, "lane_width_m must be > 0"),
+        # An absurd curvature on one row used to pass and made the MPC solve hang.
+        ("curvature_1pm", 12, 1e6, r"curvature 1e\+06 1/m at s = 6\.00 m is beyond any road"),
+        # Plausible in size, but the arc it implies misses the next sample.
+        ("curvature_1pm", 12, 0.1, "disagrees with the positions"),
     ],
 )
 def test_bad_routes_are_rejected(column: str, index: int, value: float, message: str) -> None:
@@ -117,3 +128,10 @@ def test_bad_route_files_and_towns_are_rejected() -> None:
         )
     with pytest.raises(RouteError, match="unknown town 'town99'"):
         load_route("town99")
+
+
+def test_a_route_file_that_is_not_text_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "binary.csv"
+    path.write_bytes(b"\xff\xfe\x00 not utf-8")
+    with pytest.raises(RouteError, match=r"binary\.csv: not a UTF-8 text file"):
+        load_route_csv(path)

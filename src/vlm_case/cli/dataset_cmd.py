@@ -65,34 +65,59 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
 
 
 def check_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
-    """Load every split, check that each image exists, and count the labels."""
+    """Load every split and check it: records, split disjointness, every image decoding whole.
+
+    The images must decode completely, and to the manifest's size where the folder has a
+    ``dataset.json``; no image may be listed twice, in one split or across two.
+    """
     from vlm_case.dataset.grid import Split
+    from vlm_case.dataset.images import image_problems
     from vlm_case.dataset.records import load_split
+    from vlm_case.dataset.render import read_manifest
 
     del config
+    directory: Path = args.directory
+    if not directory.is_dir():
+        raise InvalidInputError(f"{directory}: not a folder")
+    manifest = read_manifest(directory)
+    size = None if manifest is None else (manifest["size"][0], manifest["size"][1])
     splits: dict[str, int] = {}
     strata: Counter[str] = Counter()
-    missing: list[str] = []
+    listed: dict[Path, str] = {}
     for split in Split:
-        path = args.directory / f"{split.value}.jsonl"
+        path = directory / f"{split.value}.jsonl"
         if not path.exists():
             continue
-        frames = load_split(args.directory, split)
+        frames = load_split(directory, split)
+        if not frames:
+            raise InvalidInputError(f"{path}: holds no records")
         splits[split.value] = len(frames)
         for frame in frames:
             strata["/".join(frame.context.to_json_dict().values())] += 1
-            if not frame.image_path.exists():
-                missing.append(str(frame.image_path))
+            image = frame.image_path.resolve()
+            if image in listed:
+                raise InvalidInputError(
+                    f"{frame.image_path}: listed in {listed[image]} and again in {split.value}"
+                )
+            listed[image] = split.value
     if not splits:
-        raise InvalidInputError(f"{args.directory}: no train.jsonl, val.jsonl or test.jsonl")
-    if missing:
+        raise InvalidInputError(f"{directory}: no train.jsonl, val.jsonl or test.jsonl")
+    if manifest is not None and sum(splits.values()) != manifest["frames"]:
         raise InvalidInputError(
-            f"{args.directory}: {len(missing)} images are missing, e.g. {missing[0]}"
+            f"{directory}: {sum(splits.values())} records, but dataset.json plans "
+            f"{manifest['frames']} frames"
+        )
+    problems = image_problems(listed, size)
+    if problems:
+        first, why = next(iter(sorted(problems.items())))
+        raise InvalidInputError(
+            f"{directory}: {len(problems)} images are missing or unusable, e.g. {first} ({why})"
         )
     sizes = sorted(strata.values())
     return CommandResult(
-        text=f"{args.directory}: {sum(splits.values())} frames, "
+        text=f"{directory}: {sum(splits.values())} frames, "
         + ", ".join(f"{name} {count}" for name, count in splits.items())
-        + f"; {len(strata)} label combinations, {sizes[0]}-{sizes[-1]} frames each",
-        data={"directory": str(args.directory), "splits": splits, "strata": dict(strata)},
+        + f"; {len(strata)} label combinations, {sizes[0]}-{sizes[-1]} frames each; every "
+        "image decodes" + ("" if size is None else f" to {size[0]}x{size[1]}"),
+        data={"directory": str(directory), "splits": splits, "strata": dict(strata)},
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
+from vlm_case.cli.output import CommandResult, add_json_flag, bounded_float, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope.envelope import (
@@ -28,27 +28,32 @@ _FLAGS = {
 }
 
 
+SPEED = bounded_float(150.0, "any road vehicle's speed in m/s")
+ACCEL = bounded_float(100.0, "any road vehicle's acceleration in m/s^2")
+DISTANCE = bounded_float(1e6, "any road distance in m")
+
+
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``envelope`` command."""
     parser = subparsers.add_parser(
         "envelope", help="evaluate the safety envelope at one state and action"
     )
     required = parser.add_argument_group("state and context (required)")
-    required.add_argument("--speed-mps", type=finite_float, required=True, help="ego speed v")
+    required.add_argument("--speed-mps", type=SPEED, required=True, help="ego speed v")
     required.add_argument(
-        "--gap-m", type=finite_float, required=True, help="bumper-to-bumper gap s to the lead"
+        "--gap-m", type=DISTANCE, required=True, help="bumper-to-bumper gap s to the lead"
     )
-    required.add_argument("--lead-speed-mps", type=finite_float, required=True, help="lead speed")
+    required.add_argument("--lead-speed-mps", type=SPEED, required=True, help="lead speed")
     required.add_argument("--mu", type=finite_float, required=True, help="friction coeff, (0, 1]")
     required.add_argument(
         "--o-f", type=finite_float, required=True, help="forward observability, [0, 1]"
     )
-    parser.add_argument("--e-y-m", type=finite_float, default=0.0, help="lateral offset, + left")
+    parser.add_argument("--e-y-m", type=DISTANCE, default=0.0, help="lateral offset, + left")
     parser.add_argument("--e-psi-rad", type=finite_float, default=0.0, help="heading error")
-    parser.add_argument("--accel-mps2", type=finite_float, default=0.0, help="commanded a")
+    parser.add_argument("--accel-mps2", type=ACCEL, default=0.0, help="commanded a")
     parser.add_argument("--steer-rad", type=finite_float, default=0.0, help="front steer angle")
     parser.add_argument(
-        "--lane-width-m", type=finite_float, default=DEFAULT_LANE_WIDTH_M, help="lane width w"
+        "--lane-width-m", type=DISTANCE, default=DEFAULT_LANE_WIDTH_M, help="lane width w"
     )
     parser.add_argument(
         "--curvature-ahead-1pm",
@@ -92,9 +97,9 @@ def run_envelope(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResu
     lines = [
         f"U_safe: {verdict} (friction {_ok(result['in_friction'])}, "
         f"longitudinal {_ok(result['in_lon'])}, lateral {_ok(result['in_lat'])})",
-        f"  d_lon        {result['d_lon_m']:9.2f} m   "
-        f"(RSS {result['rss_distance_m']:.2f} + visibility "
-        f"{result['observability_margin_m']:.2f} + standstill "
+        f"  d_lon        {_num(result['d_lon_m']):>9} m   "
+        f"(RSS {_num(result['rss_distance_m'])} + visibility "
+        f"{_num(result['observability_margin_m'])} + standstill "
         f"{config.envelope.standstill_gap_m:g})",
         f"  gap margin   {_num(result['lon_margin_m']):>9} m   braking b = "
         f"{result['braking_mps2']:.2f} m/s^2",

@@ -7,6 +7,7 @@ line. Bad input exits with code 2 and a one-line message on stderr naming what i
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,7 +78,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, InvalidInputError, ValueError, UnavailableError) as error:
         print(f"vlm-case: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    emit(result, as_json=bool(getattr(args, "json", False)))
+    try:
+        emit(result, as_json=bool(getattr(args, "json", False)))
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # The reader went away (``vlm-case ... | head``): not an error of ours. Point stdout
+        # at /dev/null so the interpreter's final flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

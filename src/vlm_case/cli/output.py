@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +37,23 @@ def finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value
+
+
+def bounded_float(limit: float, what: str) -> Callable[[str], float]:
+    """argparse type: a finite number of magnitude at most ``limit`` (beyond: not physical).
+
+    Args:
+        limit: the largest magnitude accepted.
+        what: what the limit is, for the message (e.g. "any road vehicle's speed").
+    """
+
+    def parse(text: str) -> float:
+        value = finite_float(text)
+        if abs(value) > limit:
+            raise argparse.ArgumentTypeError(f"{text!r} is beyond {what} (|value| <= {limit:g})")
+        return value
+
+    return parse
 
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:

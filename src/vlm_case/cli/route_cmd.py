@@ -8,6 +8,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.sim.route import RouteError
+from vlm_case.validation import read_text_file
 
 
 def _lanes(text: str) -> list[tuple[int, int]]:
@@ -45,10 +46,7 @@ def route_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRes
     from vlm_case.sim.route import route_from_samples, write_route_csv
 
     del config
-    try:
-        text = args.xodr.read_text(encoding="utf-8")
-    except OSError as error:
-        raise RouteError(f"{args.xodr}: cannot read ({error.strerror})") from None
+    text = read_text_file(args.xodr, "OpenDRIVE file", RouteError)
     samples = opendrive_samples(text, args.xodr.stem, args.lanes, args.length_m)
     route = route_from_samples(args.out.stem, samples, run_up_m=0.0, extension_m=0.0)
     args.out.parent.mkdir(parents=True, exist_ok=True)

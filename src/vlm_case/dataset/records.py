@@ -18,7 +18,7 @@ from typing import Any
 
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.dataset.grid import Split
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, read_text_file
 
 IMAGE_KEYS = ("image", "image_path", "file_name", "path")
 LABEL_ALIASES = {"snow_slush": "snow"}
@@ -75,10 +75,7 @@ def _frame(directory: Path, source: str, record: Any) -> LabelledFrame:
 
 def read_jsonl(path: Path) -> list[LabelledFrame]:
     """All records of one JSONL file (image paths resolved against its folder)."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as error:
-        raise InvalidInputError(f"{path}: cannot read ({error.strerror})") from None
+    lines = read_text_file(path, "JSONL label file", InvalidInputError).splitlines()
     frames = []
     for number, line in enumerate(lines, start=1):
         if not line.strip():

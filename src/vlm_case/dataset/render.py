@@ -1,11 +1,14 @@
 """Rendering a planned dataset: several workers, resumable, with a progress line.
 
 1. The folder's ``dataset.json`` records (frames, seed, size). A folder that already holds
-   a dataset with other settings is refused; one with the same settings is resumed.
-2. Every planned frame whose image is missing is rendered by a worker process (each with
-   its own OpenGL context; Mesa single-threaded, so the workers use the cores). An image is
-   written under a temporary name and renamed, so an interrupted run never leaves a partial
-   image behind under the real name.
+   a dataset with other settings is refused, and so is a non-empty folder without a
+   ``dataset.json`` (another tool's data is never adopted or overwritten); a folder with the
+   same settings is resumed.
+2. Temporary images left by a killed render are deleted. Every planned frame whose image is
+   missing or does not decode, whole, to the planned size is rendered by a worker process
+   (each with its own OpenGL context; Mesa single-threaded, so the workers use the cores).
+   An image is written under a temporary name and renamed, so an interrupted run never
+   leaves a partial image under the real name. Workers exit when the main process dies.
 3. The label files (``train.jsonl``, ``val.jsonl``, ``test.jsonl``) and ``meta.jsonl``
    (town, pose, lead gap, seeds and CARLA-style conditions of every frame) are written from
    the plan, so they are the same whether the run was interrupted or not.
@@ -17,6 +20,7 @@ import json
 import multiprocessing
 import os
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -26,6 +30,7 @@ from typing import IO, Any
 import numpy as np
 
 from vlm_case.dataset.grid import SPLIT_SHARES
+from vlm_case.dataset.images import image_problems
 from vlm_case.dataset.plan import FramePlan, plan_dataset, town_route
 from vlm_case.dataset.records import record_for, write_split
 from vlm_case.sim.camera.renderer import Renderer
@@ -33,6 +38,8 @@ from vlm_case.validation import InvalidInputError, json_safe
 
 MANIFEST = "dataset.json"
 FORMAT = "vlm-case scene-context dataset"
+PARTIAL_PREFIX = "."
+"""Images being written carry this prefix (hidden) until they are renamed into place."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,9 +56,25 @@ class DatasetSummary:
 
 _renderer: Any = None
 
+PARENT_CHECK_S = 1.0
+"""How often a worker checks that the process that started it is still there."""
 
-def _start_worker(width: int, height: int) -> None:
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Watch the parent from a daemon thread; end this worker as soon as it is gone."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)  # the pool's owner is gone: nobody will ever read our results
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _start_worker(width: int, height: int, parent_pid: int) -> None:
     global _renderer
+    _exit_with_parent(parent_pid)
     _renderer = Renderer(width, height)
 
 
@@ -77,9 +100,12 @@ def _render_frame(frame: FramePlan, directory: str) -> int:
         seed=frame.seed,
     ).image
     target = Path(directory) / frame.image_name
-    partial = target.with_name(f".{target.stem}.{os.getpid()}.png")
-    Image.fromarray(image).save(partial, compress_level=1)
-    partial.replace(target)
+    partial = target.with_name(f"{PARTIAL_PREFIX}{target.stem}.{os.getpid()}.png")
+    try:
+        Image.fromarray(image).save(partial, compress_level=1)
+        partial.replace(target)
+    finally:
+        partial.unlink(missing_ok=True)
     return frame.index
 
 
@@ -115,20 +141,65 @@ class _Progress:
         self.stream.flush()
 
 
-def _check_manifest(directory: Path, manifest: dict[str, Any]) -> None:
+def read_manifest(directory: Path) -> dict[str, Any] | None:
+    """The folder's ``dataset.json``, or None if it has none.
+
+    Raises:
+        InvalidInputError: the manifest is unreadable or not a vlm-case dataset manifest.
+    """
     path = directory / MANIFEST
     if not path.exists():
-        return
+        return None
     try:
-        existing = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as error:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise InvalidInputError(f"{path}: unreadable manifest ({error})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise InvalidInputError(f"{path}: not a {FORMAT} manifest")
+    size = manifest.get("size")
+    if not (
+        isinstance(size, list)
+        and len(size) == 2
+        and all(isinstance(v, int) and v > 0 for v in size)
+        and isinstance(manifest.get("frames"), int)
+    ):
+        raise InvalidInputError(f"{path}: malformed manifest (frames and size [W, H] needed)")
+    return manifest
+
+
+def _check_folder(directory: Path, manifest: dict[str, Any]) -> None:
+    """Refuse a folder that holds another dataset, or anything that is not a dataset."""
+    if directory.exists() and not directory.is_dir():
+        raise InvalidInputError(f"{directory}: exists and is not a folder")
+    existing = read_manifest(directory) if directory.exists() else None
+    if existing is None:
+        if directory.exists() and any(directory.iterdir()):
+            raise InvalidInputError(
+                f"{directory}: not empty and has no {MANIFEST}, so it is not a vlm-case "
+                "dataset; choose an empty or new --out"
+            )
+        return
     for key in ("format", "frames", "seed", "size"):
         if existing.get(key) != manifest[key]:
             raise InvalidInputError(
                 f"{directory} holds a dataset with {key} = {existing.get(key)!r}, not "
                 f"{manifest[key]!r}: choose another --out or the same settings to resume"
             )
+
+
+def _frames_to_render(
+    directory: Path, frames: list[FramePlan], size: tuple[int, int]
+) -> list[FramePlan]:
+    """Frames whose image is missing or unusable (stale temporaries are deleted first)."""
+    for partial in (directory / "images").glob(f"{PARTIAL_PREFIX}*.png"):
+        partial.unlink(missing_ok=True)
+    present = [frame for frame in frames if (directory / frame.image_name).exists()]
+    broken = image_problems((directory / frame.image_name for frame in present), size)
+    return [
+        frame
+        for frame in frames
+        if not (directory / frame.image_name).exists() or directory / frame.image_name in broken
+    ]
 
 
 def render_dataset(
@@ -153,13 +224,13 @@ def render_dataset(
         "seed": seed,
         "size": [width, height],
     }
-    _check_manifest(directory, manifest)
+    _check_folder(directory, manifest)
     # A worker that cannot make an OpenGL context only breaks the pool; ask here first, so a
     # machine without EGL gets the renderer's own message and no files are written.
     Renderer(16, 16).close()
     (directory / "images").mkdir(parents=True, exist_ok=True)
     (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    missing = [frame for frame in frames if not (directory / frame.image_name).exists()]
+    missing = _frames_to_render(directory, frames, size)
     start = time.perf_counter()
     bar = _Progress(len(missing), progress)
     if missing:
@@ -168,7 +239,7 @@ def render_dataset(
             max_workers=min(workers, len(missing)),
             mp_context=context,
             initializer=_start_worker,
-            initargs=(width, height),
+            initargs=(width, height, os.getpid()),
         ) as pool:
             for _ in pool.map(_render_frame, missing, [str(directory)] * len(missing), chunksize=8):
                 bar.step()

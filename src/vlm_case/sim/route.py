@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.validation import ConfigError
+from vlm_case.validation import ConfigError, read_text_file
 
 FloatArray = NDArray[np.float64]
 
@@ -33,6 +33,10 @@ TOWNS = {"town03": "town03_route.csv", "town04": "town04_route.csv"}
 
 DEFAULT_RUN_UP_M = 150.0
 DEFAULT_EXTENSION_M = 600.0
+
+MAX_CURVATURE_1PM = 0.2
+"""Tightest lane centreline a route may have: a 5 m radius, below the vehicle's own turning
+circle (wheelbase / tan(0.5 rad) = 5.3 m) and tighter than any hairpin of a public road."""
 
 
 class RouteError(ConfigError):
@@ -108,6 +112,13 @@ class Route:
             raise RouteError(f"route {self.name}: s_m must increase in uniform steps")
         if (self.lane_width_m <= 0.0).any():
             raise RouteError(f"route {self.name}: lane_width_m must be > 0")
+        sharpest = int(np.argmax(np.abs(self.curvature_1pm)))
+        if abs(self.curvature_1pm[sharpest]) > MAX_CURVATURE_1PM:
+            raise RouteError(
+                f"route {self.name}: curvature {self.curvature_1pm[sharpest]:.4g} 1/m at "
+                f"s = {self.s_m[sharpest]:.2f} m is beyond any road (|curvature| <= "
+                f"{MAX_CURVATURE_1PM} 1/m, a {1 / MAX_CURVATURE_1PM:.0f} m radius)"
+            )
         chords = np.hypot(np.diff(self.x_m), np.diff(self.y_m))
         worst = float(np.max(np.abs(chords - spacing)))
         if worst > 0.05 * spacing + 1e-3:
@@ -124,6 +135,21 @@ class Route:
             raise RouteError(
                 f"route {self.name}: heading disagrees with the positions at "
                 f"s = {self.s_m[index]:.2f} m"
+            )
+        # Between samples the centreline is the arc leaving each sample with its heading and
+        # curvature: it must arrive at the next sample, or the curvature column is wrong.
+        along, across = _arc_offset(self.curvature_1pm[:-1], spacing)
+        start = self.heading_rad[:-1]
+        miss = np.hypot(
+            self.x_m[:-1] + along * np.cos(start) - across * np.sin(start) - self.x_m[1:],
+            self.y_m[:-1] + along * np.sin(start) + across * np.cos(start) - self.y_m[1:],
+        )
+        if float(np.max(miss)) > 0.02 * spacing + 2e-3:
+            index = int(np.argmax(miss))
+            raise RouteError(
+                f"route {self.name}: curvature {self.curvature_1pm[index]:.4g} 1/m at "
+                f"s = {self.s_m[index]:.2f} m disagrees with the positions (its arc misses "
+                f"the next sample by {miss[index]:.3f} m)"
             )
         if not (self.s_m[0] <= self.route_start_s_m < self.route_end_s_m <= self.s_m[-1]):
             raise RouteError(f"route {self.name}: route start/end outside the samples")
@@ -281,7 +307,7 @@ def route_from_samples(
 def read_route_csv(path: Path | str, text: str | None = None) -> dict[str, FloatArray]:
     """Read a route CSV (columns :data:`ROUTE_COLUMNS`), validating its header and numbers."""
     source = str(path)
-    content = text if text is not None else Path(path).read_text(encoding="utf-8")
+    content = text if text is not None else read_text_file(Path(path), "route file", RouteError)
     rows = list(csv.reader(content.splitlines()))
     if not rows or tuple(rows[0]) != ROUTE_COLUMNS:
         raise RouteError(f"{source}: header must be {','.join(ROUTE_COLUMNS)}")
@@ -326,10 +352,7 @@ def load_route_csv(
     path: Path, *, run_up_m: float = DEFAULT_RUN_UP_M, extension_m: float = DEFAULT_EXTENSION_M
 ) -> Route:
     """A course from a route CSV file of any map (as written by :func:`write_route_csv`)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise RouteError(f"{path}: cannot read route file ({error.strerror})") from None
+    text = read_text_file(path, "route file", RouteError)
     return route_from_samples(
         path.stem, read_route_csv(path, text=text), run_up_m=run_up_m, extension_m=extension_m
     )

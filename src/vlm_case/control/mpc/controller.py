@@ -26,10 +26,10 @@ import numpy as np
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
 from vlm_case.control.mpc.config import MpcConfig, SolverKind, VariantFlags
-from vlm_case.control.mpc.layout import NX, ParameterLayout
+from vlm_case.control.mpc.layout import NX, STATE, ParameterLayout
 from vlm_case.control.mpc.problem import MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
-from vlm_case.envelope.envelope import Action, evaluate_envelope
+from vlm_case.envelope.envelope import DEFAULT_LANE_WIDTH_M, Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
 
@@ -45,12 +45,32 @@ MAX_OBSERVABILITY = 1.0 - 1e-9
 """o_f is kept just below 1 so the margin's (1 - o_f)^alpha stays differentiable."""
 
 
-PLAUSIBLE_LIMITS = {
-    "speed": 100.0,  # m/s: no road vehicle of this model goes faster
-    "curvature": 1.0,  # 1/m: a 1 m radius; roads stay far below (the route loader caps 0.2)
-    "lane width": 20.0,  # m
-}
-"""Bounds on the problem data beyond which a solve is not attempted (the fallback acts)."""
+@dataclass(frozen=True, slots=True)
+class ValidatedDomain:
+    """The problem data the MPC is solved for; outside it the braking fallback acts.
+
+    fatrop is fast and robust inside this domain (fuzzed with random, unrelated consecutive
+    states: no solve above 20 ms in 8,000), but given a physically absurd state it can
+    enter a restoration phase that never returns (seen at |e_psi| 1.35 rad with a 0.9 1/m
+    curve at 11 m/s, and with non-finite data). The bounds hold a margin over what the
+    closed loop produces: the route loader caps |curvature| at 0.2 1/m, the loop ends a run
+    at |e_psi| > 0.5 rad or when the car leaves its lane, and the vehicle's top speed is
+    60 m/s.
+    """
+
+    max_speed_mps: float = 70.0
+    max_curvature_1pm: float = 0.25
+    max_heading_error_rad: float = 1.0
+    max_lateral_offset_m: float = 10.0
+    max_lane_width_m: float = 10.0
+    max_accel_mps2: float = 15.0
+
+
+DOMAIN = ValidatedDomain()
+
+
+WARM_START_BOUND = 1e5
+"""An RTI iterate with any entry beyond this is dropped rather than kept as a warm start."""
 
 
 class AttemptKind(enum.StrEnum):
@@ -95,10 +115,18 @@ class SolveAttempt:
 
     @property
     def keeps_iterate(self) -> bool:
-        """Whether the iterate is the next warm start (a usable plan, or an RTI iterate)."""
-        if self.kind is AttemptKind.ERROR:
+        """Whether the iterate is the next warm start.
+
+        A usable plan is. In the RTI mode an unusable iterate is too (the iteration goes on
+        improving it from step to step) while it stays bounded. The RTI backup's unusable
+        iterate is not: warm-starting fatrop from a far-infeasible point sent it into a
+        restoration phase that never returned (found by fuzzing the controller).
+        """
+        if self.usable:
+            return True
+        if self.kind is AttemptKind.ERROR or not self.rti or self.backup:
             return False
-        return self.usable or (self.rti and bool(np.isfinite(self.solution).all()))
+        return bool(np.abs(self.solution).max(initial=0.0) < WARM_START_BOUND)
 
 
 def _error_attempt(message: str, rti: bool, backup: bool) -> SolveAttempt:
@@ -121,27 +149,27 @@ def _error_attempt(message: str, rti: bool, backup: bool) -> SolveAttempt:
 def implausible_problem_data(
     x0: np.ndarray, parameters: np.ndarray, layout: ParameterLayout
 ) -> str:
-    """Why this step's problem data cannot be solved ("" if it can).
-
-    Non-finite values make the interior-point solvers loop or fail inside C code; values far
-    beyond physics (a speed of 1e9 m/s, a curvature of 1e6 1/m) overflow their scaling. Both
-    are answered by the fallback instead.
-    """
+    """Why this step's problem is not solved ("" if it lies in :data:`DOMAIN`)."""
     if not np.isfinite(x0).all():
         return "initial state is not finite"
     if not np.isfinite(parameters).all():
         return "problem data is not finite"
-    if abs(x0[2]) > PLAUSIBLE_LIMITS["speed"]:
-        return f"speed {x0[2]:.3g} m/s is beyond any vehicle"
-    curvature = np.abs(parameters[layout.curvatures]).max(initial=0.0)
-    if curvature > PLAUSIBLE_LIMITS["curvature"]:
-        return f"curvature {curvature:.3g} 1/m is beyond any road"
-    speed_ref = parameters[layout.scalar("speed_ref")]
-    lane_width = parameters[layout.scalar("lane_width")]
-    if abs(speed_ref) > PLAUSIBLE_LIMITS["speed"]:
-        return f"reference speed {speed_ref:.3g} m/s is beyond any vehicle"
-    if not 0.0 < lane_width <= PLAUSIBLE_LIMITS["lane width"]:
-        return f"lane width {lane_width:.3g} m is not a lane"
+    d = DOMAIN
+    curvature = float(np.abs(parameters[layout.curvatures]).max(initial=0.0))
+    checks = (
+        (abs(x0[STATE.index("v")]), d.max_speed_mps, "speed", "m/s"),
+        (abs(parameters[layout.scalar("speed_ref")]), d.max_speed_mps, "reference speed", "m/s"),
+        (curvature, d.max_curvature_1pm, "curvature", "1/m"),
+        (abs(x0[STATE.index("e_psi")]), d.max_heading_error_rad, "heading error", "rad"),
+        (abs(x0[STATE.index("e_y")]), d.max_lateral_offset_m, "lateral offset", "m"),
+        (abs(x0[STATE.index("a_act")]), d.max_accel_mps2, "acceleration", "m/s^2"),
+        (parameters[layout.scalar("lane_width")], d.max_lane_width_m, "lane width", "m"),
+    )
+    for value, limit, what, unit in checks:
+        if value > limit:
+            return f"{what} {value:.3g} {unit} is outside the MPC's domain (<= {limit:g})"
+    if parameters[layout.scalar("lane_width")] <= 0.0:
+        return "lane width is not positive"
     return ""
 
 
@@ -441,21 +469,25 @@ class MpcController:
         """Brake at b(mu) while holding the lane, filtered into U_safe."""
 
         # The fallback must act even on a broken observation: read what is not finite as
-        # centred, at rest, and without a lead.
-        def clean(value: float) -> float:
-            return value if math.isfinite(value) else 0.0
+        # centred, at rest, on a straight lane of the usual width and without a lead, and
+        # what lies beyond the domain as its edge.
+        def clean(value: float, limit: float = math.inf) -> float:
+            return max(-limit, min(limit, value)) if math.isfinite(value) else 0.0
 
+        domain = DOMAIN
         gap_known = observation.lead_valid and math.isfinite(observation.gap_m)
+        width = observation.lane_width_m
         sane = replace(
             observation,
-            lateral_offset_m=clean(observation.lateral_offset_m),
-            heading_error_rad=clean(observation.heading_error_rad),
-            speed_mps=max(clean(observation.speed_mps), 0.0),
+            lateral_offset_m=clean(observation.lateral_offset_m, domain.max_lateral_offset_m),
+            heading_error_rad=clean(observation.heading_error_rad, domain.max_heading_error_rad),
+            speed_mps=max(clean(observation.speed_mps, domain.max_speed_mps), 0.0),
+            lane_width_m=width if 0.0 < width <= domain.max_lane_width_m else DEFAULT_LANE_WIDTH_M,
             lead_valid=gap_known,
-            lead_speed_mps=max(clean(observation.lead_speed_mps), 0.0),
+            lead_speed_mps=max(clean(observation.lead_speed_mps, domain.max_speed_mps), 0.0),
         )
         e_y, e_psi = sane.lateral_offset_m, sane.heading_error_rad
-        curvature = float(observation.preview_curvature_1pm[0])
+        curvature = clean(float(observation.preview_curvature_1pm[0]), domain.max_curvature_1pm)
         state = lane_state(sane, abs(curvature))  # the braking available here, now
         braking = float(
             evaluate_envelope(state, Action(0.0, 0.0), theta, self.envelope).braking_mps2
