@@ -1,14 +1,18 @@
 """The plant against CommonRoad's own STD implementation (``commonroad-vehicle-models``).
 
 Both integrate the same manoeuvres from the same state with the same inputs: CommonRoad's
-``vehicle_dynamics_std`` with scipy's adaptive Runge-Kutta at tight tolerance, ours with
-fixed-step RK4 at 1 ms. The actuator lags are not part of STD, so the reference is wrapped in
-the same first-order lags; our plant is set to CommonRoad's conventions for the comparison
-(fixed brake split T_sb, engine split T_se, no traction control, no ABS). Runs stop below
-5 m/s, where our slip floor (3 m/s) and CommonRoad's (0.1 m/s) differ by design.
+``vehicle_dynamics_std`` with scipy's adaptive Runge-Kutta at tight tolerance, ours with its
+1 ms steps (sub-stepped where the wheel mode is stiff). The actuator lags are not part of
+STD, so the reference is wrapped in the same first-order lags; our plant is set to
+CommonRoad's conventions for the comparison (fixed brake split T_sb, engine split T_se, no
+traction control, no ABS). Mild manoeuvres (at most 70 % of mu g) are compared above 5 m/s,
+hard ones (full pedal: the wheels lock, |slip| > 0.2) down to 3 m/s, where our slip floor
+begins (CommonRoad's is 0.1 m/s). The project's own brake split, all-wheel drive, traction
+control and ABS, which STD does not have, are checked against a fine-step reference in
+``test_plant_integration``.
 
-Stated tolerance over 4 s: position 1e-6 m, speed 1e-6 m/s, yaw 1e-7 rad (measured
-differences are about 1e-10: the two integrate the same equations).
+Stated tolerance over 4 s, mild manoeuvres: position 1e-6 m, speed 1e-6 m/s, yaw 1e-7 rad
+(measured differences are about 1e-10: the two integrate the same equations).
 """
 
 from __future__ import annotations
@@ -84,6 +88,14 @@ MANOEUVRES = {
     "braking in a curve": (20.0, 0.03, -0.4),
 }
 
+HARD = {
+    # name: (start speed, steer, accel command (m/s^2), friction): beyond the force peak.
+    "full pedal, the front axle locks (dry)": (25.0, 0.0, -10.0, 0.8),
+    "full pedal, both axles lock (snow)": (20.0, 0.0, -10.0, 0.2),
+    "full pedal in a wet curve": (20.0, 0.01, -10.0, 0.4),
+    "gentle stop into the low-speed range": (8.0, 0.0, -1.5, 0.8),
+}
+
 
 @pytest.mark.parametrize("friction", [0.2, 0.8])
 @pytest.mark.parametrize("manoeuvre", list(MANOEUVRES))
@@ -103,3 +115,28 @@ def test_trajectories_match_commonroad_std(manoeuvre: str, friction: float) -> N
     assert np.abs(ours[valid, 4] - reference[valid, 4]).max() < 1e-7
     # The manoeuvre did something: the car turned or slowed.
     assert abs(reference[valid][-1, 4]) > 0.05 or reference[valid][-1, 3] < speed - 2.0
+
+
+def _slip(states: np.ndarray) -> np.ndarray:
+    """Rear-axle slip (v - r omega) / v (both models define it so above 3 m/s)."""
+    speed = states[:, 3] * np.cos(states[:, 6])
+    return np.asarray((speed - OURS.wheel_radius_m * states[:, 8]) / speed)
+
+
+@pytest.mark.parametrize("manoeuvre", list(HARD))
+def test_lock_up_and_low_speed_match_commonroad_std(manoeuvre: str) -> None:
+    # Down to 3 m/s, where our slip floor starts (CommonRoad's is 0.1 m/s); 1 ms steps
+    # against CommonRoad's equations under scipy's adaptive RK45 at 1e-9.
+    speed, steer, accel, friction = HARD[manoeuvre]
+    reference = _reference(speed, steer, accel, friction)
+    ours = _ours(speed, steer, accel, friction)
+    valid = reference[:, 3] > 3.0
+    assert valid.sum() > 10
+    position_error = np.hypot(*(ours[valid, :2] - reference[valid, :2]).T)
+    # Measured: at most 3.4e-6 m, 1.1e-6 m/s, 1.9e-6 rad and 3e-8 in slip.
+    assert position_error.max() < 2e-5
+    assert np.abs(ours[valid, 3] - reference[valid, 3]).max() < 1e-5
+    assert np.abs(ours[valid, 4] - reference[valid, 4]).max() < 1e-5
+    assert np.abs(_slip(ours[valid]) - _slip(reference[valid])).max() < 1e-6
+    if accel <= -10.0:
+        assert np.abs(_slip(reference[valid])).max() > 0.2  # beyond the force peak

@@ -14,12 +14,16 @@ Added around those equations (each a parameter):
   (split by axle load, i.e. electronic brake-force distribution, about 70/30 at -8 m/s^2 on
   dry; or a fixed split), with traction control on the drive torque and an optional,
   idealised ABS that releases the brake past the peak of the force-slip curve;
-* load transfer from the lagged acceleration; slip denominators floored at 3 m/s so RK4 at
-  1 ms is stable from standstill; no reversing (speed and wheel speeds stay >= 0).
+* load transfer from the lagged acceleration; slip (v - r omega) / max(v, 3 m/s), the
+  denominator floored as in CommonRoad (there at 0.1 m/s) so the low-speed slip stays
+  finite; no reversing (speed and wheel speeds stay >= 0, the car never moves backwards);
+* a drive force that fades out over the last 2 m/s below the top speed.
 
 Below 0.2 m/s the model blends into the kinematic single-track model as CommonRoad does. The
-plant is integrated with fixed-step RK4 (<= 2 ms): a CasADi function advances a whole control
-period in one call, which is what makes it fast.
+plant is integrated with fixed 1 ms steps of RK4 (<= 2 ms), each split into 4 (or 16)
+sub-steps where the stiff wheel-speed mode needs it (below about 8 m/s; see
+:func:`_plant_substep`); a CasADi function advances a whole control period in one call,
+which is what makes it fast.
 """
 
 from __future__ import annotations
@@ -116,8 +120,10 @@ def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> A
         0.0, speed * ca.cos(beta) * ca.cos(steer) + (lateral + lf * yaw_rate) * ca.sin(steer)
     )
     wheel_speed_r = ca.fmax(0.0, speed * ca.cos(beta))
-    slip_f = 1.0 - radius * omega_f / ca.fmax(wheel_speed_f, p.slip_speed_floor_mps)
-    slip_r = 1.0 - radius * omega_r / ca.fmax(wheel_speed_r, p.slip_speed_floor_mps)
+    # Slip (v - r omega) / v with only the denominator floored: a freely rolling wheel has no
+    # slip at any speed (flooring v in the numerator too would make it spin up to the floor).
+    slip_f = (wheel_speed_f - radius * omega_f) / ca.fmax(wheel_speed_f, p.slip_speed_floor_mps)
+    slip_r = (wheel_speed_r - radius * omega_r) / ca.fmax(wheel_speed_r, p.slip_speed_floor_mps)
     # 3. Static load transfer from the lagged acceleration.
     load_f = m * (-accel * p.cg_height_m + GRAVITY_MPS2 * lr) / wheelbase
     load_r = m * (accel * p.cg_height_m + GRAVITY_MPS2 * lf) / wheelbase
@@ -199,9 +205,12 @@ def dynamics(state: Any, command: Any, friction: Any, p: VehicleParameters) -> A
     def blend(dynamic: Any, kinematic: Any) -> Any:
         return weight * dynamic + (1.0 - weight) * kinematic
 
+    # No reversing: within an RK4 step the speed of an intermediate stage can dip below zero
+    # when the car brakes at rest; it must not move the car backwards (it crept at mm/s).
+    travel = ca.fmax(speed, 0.0)
     return ca.vertcat(
-        speed * ca.cos(beta + yaw),
-        speed * ca.sin(beta + yaw),
+        travel * ca.cos(beta + yaw),
+        travel * ca.sin(beta + yaw),
         steer_rate,
         blend(speed_rate, kin_accel),
         blend(yaw_rate, kin_yaw_rate),
@@ -221,15 +230,31 @@ def _clamp_state(state: Any) -> Any:
     return ca.vertcat(*parts)
 
 
-def build_stepper(p: VehicleParameters, dt_s: float, substeps: int) -> ca.Function:
-    """A CasADi function advancing the plant by ``substeps`` RK4 steps of ``dt_s``.
+WHEEL_STATES = (
+    STATE_NAMES.index("front_wheel_speed_radps"),
+    STATE_NAMES.index("rear_wheel_speed_radps"),
+)
 
-    Inputs (state[10], command[2], friction); output the next state. Command and friction
-    are held over the whole call (one control period).
+RK4_STIFFNESS_LIMIT = 2.0
+"""Largest |lambda| dt a step may take on the stiff wheel mode (RK4 is stable to 2.785)."""
+
+SUBSTEP_CHOICES = (1, 4, 16)
+"""How many equal sub-steps a plant step may be split into where the wheel mode is stiff."""
+
+
+def wheel_stiffness_per_s(state: Any, command: Any, friction: Any, p: VehicleParameters) -> Any:
+    """The faster wheel-speed mode's rate, max over the axles of -d(omega_rate)/d(omega).
+
+    About r^2 K_x / (I_w v) with the slip stiffness K_x and the slip speed v floored at
+    3 m/s: 5,400 1/s at or below 3 m/s (a time constant of 0.18 ms front, 0.22 ms rear),
+    1,600 1/s at 10 m/s.
     """
-    require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
-    if substeps < 1:
-        raise ConfigError("substeps: must be >= 1")
+    rates = dynamics(state, command, friction, p)
+    return ca.fmax(*[-ca.jacobian(rates[i], state[i]) for i in WHEEL_STATES])
+
+
+def _rk4(p: VehicleParameters, dt_s: float, count: int) -> ca.Function:
+    """``count`` RK4 steps of ``dt_s`` as one function (state, command, friction) -> state."""
     state = ca.SX.sym("state", len(STATE_NAMES))
     command = ca.SX.sym("command", 2)
     friction = ca.SX.sym("friction")
@@ -239,15 +264,69 @@ def build_stepper(p: VehicleParameters, dt_s: float, substeps: int) -> ca.Functi
     k3 = rhs(state + 0.5 * dt_s * k2, command, friction)
     k4 = rhs(state + dt_s * k3, command, friction)
     next_state = _clamp_state(state + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    one_step = ca.Function("rk4", [state, command, friction], [next_state])
-    many = one_step.fold(substeps) if substeps > 1 else one_step
+    one = ca.Function(f"rk4_{count}", [state, command, friction], [next_state])
+    if count == 1:
+        return one
+    x, u, mu = ca.MX.sym("x", len(STATE_NAMES)), ca.MX.sym("u", 2), ca.MX.sym("mu")
+    repeated = one.fold(count)(x, ca.repmat(u, 1, count), ca.repmat(mu, 1, count))
+    return ca.Function(f"rk4_x{count}", [x, u, mu], [repeated])
+
+
+def _plant_substep(p: VehicleParameters, dt_s: float, adaptive: bool) -> ca.Function:
+    """One plant step of ``dt_s``: RK4, split into sub-steps where the wheel mode is stiff.
+
+    The wheel-speed mode is far faster than the body (see :func:`wheel_stiffness_per_s`):
+    one 1 ms RK4 step is linearly unstable on it below about 6 m/s (|lambda| dt 5.4 at the
+    3 m/s slip floor) and gets the low-speed slip wrong. Each step therefore measures the
+    mode's stiffness at its start and takes 1, 4 or 16 equal RK4 sub-steps, the fewest that
+    keep |lambda| dt within :data:`RK4_STIFFNESS_LIMIT`: above about 8 m/s one step, below
+    it four (0.25 ms). Only the chosen branch is evaluated.
+    """
+    if not adaptive:
+        return _rk4(p, dt_s, 1)
+    choices = [_rk4(p, dt_s / count, count) for count in SUBSTEP_CHOICES]
+    state = ca.SX.sym("state", len(STATE_NAMES))
+    command = ca.SX.sym("command", 2)
+    friction = ca.SX.sym("friction")
+    stiffness = wheel_stiffness_per_s(state, command, friction, p) * dt_s
+    index = sum(
+        (stiffness > RK4_STIFFNESS_LIMIT * count for count in SUBSTEP_CHOICES[:-1]), ca.SX(0)
+    )
+    choose = ca.Function("substeps", [state, command, friction], [index])
+    switch = ca.Function.conditional("wheel_substeps", choices[:-1], choices[-1])
+    x, u, mu = ca.MX.sym("x", len(STATE_NAMES)), ca.MX.sym("u", 2), ca.MX.sym("mu")
+    return ca.Function("plant_substep", [x, u, mu], [switch(choose(x, u, mu), x, u, mu)])
+
+
+def build_stepper(
+    p: VehicleParameters, dt_s: float, substeps: int, *, adaptive: bool = True
+) -> ca.Function:
+    """A CasADi function advancing the plant by ``substeps`` steps of ``dt_s``.
+
+    Inputs (state[10], command[2], friction); output the next state. Command and friction
+    are held over the whole call (one control period).
+
+    Args:
+        p: the vehicle.
+        dt_s: the plant step (<= 2 ms).
+        substeps: plant steps per call.
+        adaptive: split a step where the wheel mode is stiff (see :func:`_plant_substep`);
+            False takes plain RK4 steps, stable only for steps well below 0.5 ms (what the
+            tests use as a fine-step reference).
+    """
+    require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
+    if substeps < 1:
+        raise ConfigError("substeps: must be >= 1")
+    one_step = _plant_substep(p, dt_s, adaptive)
     x0 = ca.MX.sym("x0", len(STATE_NAMES))
     u0 = ca.MX.sym("u0", 2)
     mu0 = ca.MX.sym("mu0")
     if substeps > 1:
-        result = many(x0, ca.repmat(u0, 1, substeps), ca.repmat(mu0, 1, substeps))
+        result = one_step.fold(substeps)(
+            x0, ca.repmat(u0, 1, substeps), ca.repmat(mu0, 1, substeps)
+        )
     else:
-        result = many(x0, u0, mu0)
+        result = one_step(x0, u0, mu0)
     return ca.Function(
         "plant_step", [x0, u0, mu0], [result], ["state", "command", "friction"], ["next_state"]
     )

@@ -44,12 +44,25 @@ class TyreParameters:
 
 @dataclass(frozen=True, slots=True)
 class VehicleParameters:
-    """A mid-size sedan close to the paper's (wheelbase 2.875 m, 4.7 x 1.9 m).
+    """A mid-size sedan close to the paper's: the one definition of the ego vehicle.
 
-    Mass, inertia and the axle split are those of the project's prototype study; the tyre
-    coefficients are CommonRoad's ADAMS set, with both peak factors set to the road's mu.
+    Where the values come from: the geometry (wheelbase 2.875 m, 4.7 x 1.9 m) is the
+    paper's, which is that of a Tesla Model 3 (CARLA's ``vehicle.tesla.model3``). Mass
+    1500 kg, yaw inertia 2600 kg m^2, the axle positions (l_f 1.30 m, l_r 1.575 m) and the
+    centre-of-mass height 0.55 m are round values for a car of that class from the project's
+    prototype study, not measurements of one car. Wheel radius and inertia are typical of
+    a 17-inch wheel. The tyre coefficients are CommonRoad's ADAMS set, with both peak
+    factors set to the road's mu.
+
+    Limits: ``accel_max_mps2`` is a flat drive limit of 4 m/s^2 at every speed below the top
+    speed (where the drive fades out over its last 2 m/s). CommonRoad's STD instead limits
+    the acceleration by power above a switching speed (a_max v_switch / v); at 25 m/s a
+    flat 4 m/s^2 is what 150 kW gives this car, and no controller here asks for more than
+    3 m/s^2, so the choice only matters for a user's own controller at high speed.
     ``brake_front_share = None`` splits braking by axle load (electronic brake-force
-    distribution); a number fixes the front share.
+    distribution); a number fixes the front share. The envelope's wheelbase, length and
+    width and the controllers' actuator lag are derived from these values in the
+    configuration tree.
     """
 
     mass_kg: float = 1500.0
