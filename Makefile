@@ -11,7 +11,7 @@ help:
 	@echo "lint      ruff check, ruff format --check, mypy"
 	@echo "smoke     the demo end to end"
 	@echo "bench     run the benchmarks (they print their figures)"
-	@echo "reproduce the paper's experiments (not yet available: needs the simulator)"
+	@echo "reproduce the paper's experiments (not yet available: comes with the experiments issue)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -37,7 +37,8 @@ bench: $(BIN)/python
 	$(BIN)/python benchmarks/bench_mpc.py
 
 reproduce:
-	@echo "vlm-case reproduce needs the closed-loop simulator and controllers (later issues)." >&2
+	@echo "vlm-case reproduce (all 66 scenarios x 3 runs) comes with the experiments issue;" >&2
+	@echo "until then drive single scenarios with vlm-case run." >&2
 	@exit 1
 
 clean:

@@ -150,3 +150,16 @@ def test_a_tree_built_in_python_derives_the_same_way() -> None:
     assert config.envelope.vehicle_width_m == 2.1
     with pytest.raises(ConfigError, match=r"envelope\.vehicle_width_m"):
         VlmCaseConfig(envelope=EnvelopeConfig(vehicle_width_m=2.0))
+
+
+def test_lists_become_validated_tuples() -> None:
+    from vlm_case.sim.friction import FrictionProfile
+    from vlm_case.validation import from_mapping
+
+    profile = from_mapping(FrictionProfile, {"starts_m": [0, 400.0], "values": [0.8, 0.2]})
+    assert profile == FrictionProfile((0.0, 400.0), (0.8, 0.2))
+    assert profile.at(450.0) == 0.2
+    with pytest.raises(ConfigError, match=r"values\[1\]: expected a number"):
+        from_mapping(FrictionProfile, {"starts_m": [0, 400], "values": [0.8, "ice"]})
+    with pytest.raises(ConfigError, match="starts_m: expected a list"):
+        from_mapping(FrictionProfile, {"starts_m": 0.0, "values": [0.8]})

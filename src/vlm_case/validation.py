@@ -122,6 +122,8 @@ def _convert(annotation: Any, value: Any, path: str) -> Any:
         if len(options) == 1:
             return _convert(options[0], value, path)
         return value
+    if origin is tuple:
+        return _convert_tuple(typing.get_args(annotation), value, path)
     if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
         return from_mapping(annotation, value, path=path)
     if isinstance(annotation, type) and issubclass(annotation, enum.Enum):
@@ -145,6 +147,22 @@ def _convert(annotation: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected a string, got {value!r}")
         return value
     return value
+
+
+def _convert_tuple(items: tuple[Any, ...], value: Any, path: str) -> tuple[Any, ...]:
+    """A YAML list as ``tuple[X, ...]`` (any length) or ``tuple[A, B]`` (that many)."""
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {value!r}")
+    if len(items) == 2 and items[1] is Ellipsis:
+        kinds = [items[0]] * len(value)
+    else:
+        kinds = list(items)
+        if len(value) != len(kinds):
+            raise ConfigError(f"{path}: expected {len(kinds)} values, got {len(value)}")
+    return tuple(
+        _convert(kind, item, f"{path}[{index}]")
+        for index, (kind, item) in enumerate(zip(kinds, value, strict=True))
+    )
 
 
 class _StrictLoader(yaml.SafeLoader):

@@ -288,6 +288,10 @@ def test_run_writes_log_and_summary_and_plot_draws_it(
     [
         ("run --town town03 --scenario X1 --speed-kph 50 --out OUT", "unknown condition 'X1'"),
         ("run --town town03 --scenario N1 --speed-kph -5 --out OUT", "speed_kph: must be > 0"),
+        (
+            "run --town town03 --scenario N1 --speed-kph 1e9 --controller case-mpc --out OUT",
+            "beyond the vehicle's top speed",
+        ),
         ("plot OUT", "no log.parquet"),
     ],
 )
@@ -525,3 +529,17 @@ def test_a_route_csv_with_an_absurd_curvature_exits_2(
     assert code == 2
     assert "is beyond any road" in err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_route_file_that_is_not_text_exits_2_naming_it(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "latin1.csv"
+    path.write_bytes("s_m,x_m\n0,caf\xe9\n".encode("latin-1"))
+    code, _, err = _run(
+        capsys,
+        f"run --town town03 --scenario N1 --speed-kph 40 --route-csv {path} "
+        f"--out {tmp_path / 'run'}",
+    )
+    assert code == 2
+    assert f"{path}: not a UTF-8 text file" in err
