@@ -144,3 +144,24 @@ def test_rti_mode_drives_the_snowy_town03_route_in_lane() -> None:
     assert result.outcome is Outcome.SUCCESS
     assert result.metrics.min_footprint_clearance_m > 0.0
     assert np.all(result.log["iterations"][result.log["fallback"] == 0] == 1)  # one SQP step
+
+
+def test_the_log_shows_the_theta_each_variant_planned_with() -> None:
+    # Wet road (mu 0.4), heavy rain at night (o_f 0.5): Fixed-Envelope plans with its frozen
+    # 0.8 / 1, the friction-only ablation with the context's mu and o_f = 1; the context
+    # column shows what the context said.
+    expected = {
+        "fixed-envelope-mpc": (0.8, 1.0),
+        "friction-only-mpc": (0.4, 1.0),
+        "visibility-only-mpc": (0.8, 0.5),
+        "case-mpc": (0.4, 0.5),
+    }
+    for controller, (mu, o_f) in expected.items():
+        config = VlmCaseConfig(
+            loop=LoopConfig(timeout_factor=0.1), controller=ControllerConfig(name=controller)
+        )
+        log = run_episode(make_scenario("town03", "C2", 40.0), config=config).log
+        assert np.all(log["mu_used"] == mu), controller
+        assert np.allclose(log["o_f_used"], o_f), controller
+        assert np.all(log["mu_context"] == 0.4)
+        assert np.allclose(log["o_f_context"], 0.5)

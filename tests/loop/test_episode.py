@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from vlm_case.config import VlmCaseConfig
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.control.pure_pursuit import PurePursuitController
@@ -14,6 +15,7 @@ from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.compose import run_episode
 from vlm_case.loop.log_schema import LOG_COLUMNS
 from vlm_case.loop.outcome import Outcome
+from vlm_case.loop.settings import LoopConfig
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario, paper_scenarios
 from vlm_case.validation import InvalidInputError
@@ -59,6 +61,31 @@ def test_snow_at_90_kph_slides_out_of_the_first_curve() -> None:
     route_s = result.log["s_m"][-1] - TOWN04.route_start_s_m
     assert 62.0 < route_s < 371.0  # on the first arc
     assert result.metrics.max_friction_usage > 1.0
+    assert result.metrics.max_grip_usage == pytest.approx(0.85 * result.metrics.max_friction_usage)
+
+
+def test_a_failed_run_is_driven_on_to_where_the_paper_ends_it() -> None:
+    result = _run("town04", "N3", 90.0)
+    log = result.log
+    overrun = log["after_outcome"]
+    first = int(np.argmax(overrun))
+    # The outcome came with the footprint's first crossing, when the reference point was
+    # still inside the lane (clearance >= -w_v / 2); the overrun went on until it was out.
+    assert log["footprint_clearance_m"][first - 1] < 0.0
+    assert abs(log["lateral_offset_m"][first - 1]) < 1.75
+    assert overrun[first:].all()
+    assert result.paper_outcome is Outcome.LANE_DEPARTURE
+    assert abs(log["lateral_offset_m"][-1]) >= 1.75
+    assert result.metrics.min_clearance_m <= -0.95 + 1e-9  # the paper's negative clearance
+    assert result.summary()["paper_outcome"] == "lane_departure"
+    without = run_episode(
+        make_scenario("town04", "N3", 90.0),
+        PurePursuitController(TOWN04),
+        route=TOWN04,
+        config=VlmCaseConfig(loop=LoopConfig(failure_overrun_s=0.0)),
+    )
+    assert not without.log["after_outcome"].any()
+    assert without.metrics.min_clearance_m > result.metrics.min_clearance_m
 
 
 def test_runs_are_deterministic_per_seed() -> None:

@@ -18,7 +18,7 @@ from vlm_case.config import VlmCaseConfig, load_config
 from vlm_case.loop.compose import run_episode
 from vlm_case.loop.log_schema import COLUMN_KINDS, LOG_COLUMNS, LOG_SCHEMA_VERSION, ColumnKind
 from vlm_case.loop.metrics import time_to_collision_s
-from vlm_case.loop.outcome import Outcome, StepFacts, classify_step
+from vlm_case.loop.outcome import Outcome, StepFacts, classify_step, paper_failure
 from vlm_case.loop.result import EpisodeResult
 from vlm_case.loop.storage import (
     RunFileError,
@@ -33,6 +33,8 @@ from vlm_case.sim.scenario import make_scenario
 FREE = StepFacts(
     footprint_clearance_m=0.5,
     heading_error_rad=0.0,
+    lateral_offset_m=0.1,
+    lane_width_m=3.5,
     gap_m=math.inf,
     ego_speed_mps=20.0,
     lead_speed_mps=0.0,
@@ -62,6 +64,21 @@ def _facts(**changes: object) -> StepFacts:
 )
 def test_termination_rules(changes: dict[str, object], expected: Outcome | None) -> None:
     assert classify_step(_facts(**changes), standstill_gap_m=3.0) is expected
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"footprint_clearance_m": -0.2, "lateral_offset_m": 1.0}, None),  # a corner is out
+        ({"lateral_offset_m": -1.75}, Outcome.LANE_DEPARTURE),  # the reference point is out
+        ({"heading_error_rad": 0.6, "footprint_clearance_m": -0.5}, Outcome.HEADING_ERROR),
+        ({"gap_m": -0.1, "lateral_offset_m": 2.0}, Outcome.COLLISION),
+    ],
+)
+def test_the_papers_end_of_a_failed_run(
+    changes: dict[str, object], expected: Outcome | None
+) -> None:
+    assert paper_failure(_facts(**changes)) is expected
 
 
 def test_ttc_counts_only_closing() -> None:

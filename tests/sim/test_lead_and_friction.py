@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from vlm_case.sim.friction import FrictionProfile
-from vlm_case.sim.lead import LeadParameters, LeadProfile, LeadVehicle
+from vlm_case.sim.lead import LeadBrakeModel, LeadParameters, LeadProfile, LeadVehicle
 from vlm_case.validation import ConfigError
 
 
@@ -68,3 +68,41 @@ def test_bad_lead_parameters_are_rejected() -> None:
         LeadParameters(speed_mps=-1.0)
     with pytest.raises(ValueError, match="brake_trigger_fraction"):
         LeadParameters(brake_trigger_fraction=1.5)
+
+
+def _stop_on(friction: float, model: LeadBrakeModel) -> tuple[float, float]:
+    """Hard-brake from 25 m/s on a uniform road: (largest deceleration, stopping distance)."""
+    parameters = LeadParameters(
+        profile=LeadProfile.BRAKE_TO_STOP, speed_mps=25.0, brake_model=model
+    )
+    road = FrictionProfile.uniform(friction)
+    lead = LeadVehicle(parameters, start_s_m=0.0, brake_at_s_m=300.0, friction=road.at)
+    decelerations = []
+    while not lead.braking:
+        lead.advance(0.05)
+    start, previous = lead.s_m, lead.speed_mps
+    while lead.speed_mps > 0.0:
+        lead.advance(0.05)
+        decelerations.append((previous - lead.speed_mps) / 0.05)
+        previous = lead.speed_mps
+    return max(decelerations), lead.s_m - start
+
+
+def test_on_snow_the_lead_brakes_at_most_at_its_friction_limit() -> None:
+    limit = 0.95 * 0.2 * 9.81  # 1.86 m/s^2: the commanded 6 m/s^2 is not there to have
+    hardest, distance = _stop_on(0.2, LeadBrakeModel.FRICTION_LIMITED)
+    assert hardest <= limit + 1e-9
+    assert hardest == pytest.approx(limit, rel=1e-6)
+    assert distance > 25.0**2 / (2 * limit) * 0.95  # about three times the ideal stop
+    ideal_hardest, ideal_distance = _stop_on(0.2, LeadBrakeModel.IDEAL)
+    assert ideal_hardest == pytest.approx(6.0)
+    assert ideal_distance < distance / 3.0
+    # On dry the road allows more than it asks: the commanded 6 m/s^2.
+    assert _stop_on(0.8, LeadBrakeModel.FRICTION_LIMITED)[0] == pytest.approx(6.0)
+
+
+def test_the_lead_accelerates_within_its_grip_too() -> None:
+    road = FrictionProfile.uniform(0.2)
+    lead = LeadVehicle(LeadParameters(speed_mps=20.0), 0.0, 1e9, friction=road.at)
+    lead.advance(1.0)
+    assert lead.speed_mps == pytest.approx(0.95 * 0.2 * 9.81)  # not the commanded 4 m/s^2

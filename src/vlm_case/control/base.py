@@ -83,6 +83,9 @@ class ControlDiagnostics:
         fallback: whether a fallback action replaced the controller's own.
         reason: why a fallback or a correction was applied ("" if none).
         active_constraints: names of constraints at their bound.
+        theta_used: the envelope parameters the decision was made with (the frozen nominal
+            values of a variant that does not adapt them), None for a controller that uses
+            none (pure pursuit, VLM-MPC).
     """
 
     solve_time_s: float = 0.0
@@ -92,6 +95,7 @@ class ControlDiagnostics:
     fallback: bool = False
     reason: str = ""
     active_constraints: tuple[str, ...] = field(default_factory=tuple)
+    theta_used: EnvelopeParameters | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -66,6 +66,10 @@ class EnvelopeConfig:
             reached when the curve ahead already uses the whole friction budget.
         lateral_response_floor_mps2: lower bound on a_y_resp; only reached when the
             longitudinal action already uses the whole friction budget.
+        anticipation_braking_share: the share of the friction budget the curve-speed profile
+            brakes with (:mod:`vlm_case.envelope.anticipation`). Below 1 so a car that falls
+            behind the profile (the actuator lag alone costs about 1 km/h at a snowy curve's
+            entry) has braking in reserve to get back under it.
         limit_braking_to_lead: also cap b at b_L (default True). The RSS stopping-distance
             argument is exact only when the ego brakes no harder than the lead can: with
             b > b_L the relative speed can reverse while both brake, and the gap's minimum
@@ -90,6 +94,7 @@ class EnvelopeConfig:
     gravity_mps2: float = 9.81
     braking_floor_mps2: float = 0.1
     lateral_response_floor_mps2: float = 0.1
+    anticipation_braking_share: float = 0.8
     limit_braking_to_lead: bool = True
     smoothing: SmoothingWidths = field(default_factory=SmoothingWidths)
 
@@ -110,6 +115,13 @@ class EnvelopeConfig:
         require_positive("gravity_mps2", self.gravity_mps2)
         require_positive("braking_floor_mps2", self.braking_floor_mps2)
         require_positive("lateral_response_floor_mps2", self.lateral_response_floor_mps2)
+        require_in_range(
+            "anticipation_braking_share",
+            self.anticipation_braking_share,
+            0.0,
+            1.0,
+            low_inclusive=False,
+        )
         if not isinstance(self.limit_braking_to_lead, bool):
             raise ConfigError(
                 f"limit_braking_to_lead: expected true or false, got {self.limit_braking_to_lead!r}"

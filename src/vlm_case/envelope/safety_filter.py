@@ -105,6 +105,7 @@ def filter_action(
     desired: Action,
     theta: EnvelopeParameters,
     config: EnvelopeConfig | None = None,
+    accel_ceiling_mps2: float = math.inf,
 ) -> FilterResult:
     """Return the action in U_safe(x, theta) closest to ``desired`` (see module docstring).
 
@@ -113,6 +114,9 @@ def filter_action(
         desired: the controller's action.
         theta: envelope parameters in force.
         config: envelope parameters; SPEC §3 defaults when omitted.
+        accel_ceiling_mps2: an upper bound on the acceleration from the road ahead (the
+            curve-speed profile of :mod:`vlm_case.envelope.anticipation`); it yields to the
+            lateral rule and the friction circle, which keep the car in its lane now.
 
     Returns:
         The filtered action, whether it changed, and whether U_safe was empty.
@@ -120,7 +124,7 @@ def filter_action(
     settings = (config if config is not None else EnvelopeConfig()).exact()
     accel, steer = _scalar(desired.accel_mps2), _scalar(desired.steer_rad)
     check = evaluate_envelope(state, desired, theta, settings)
-    if bool(check.in_envelope):
+    if bool(check.in_envelope) and accel <= accel_ceiling_mps2:
         return FilterResult(accel, steer, modified=False, feasible=True, reason="")
 
     speed = _scalar(state.speed_mps)
@@ -153,6 +157,11 @@ def filter_action(
         reasons.append("|a| limited by the lateral rule")
     if not bool(check.in_friction):
         reasons.append("friction circle")
+    if accel > accel_ceiling_mps2:
+        # The speed must stay where every curve ahead can still be taken: brake, as hard as
+        # the lateral rule and the circle allow.
+        reasons.append("capped by the curve-speed profile")
+        accel = max(accel_ceiling_mps2, -min(bound, radius))
     # 3. Project (a, a_y) onto the disc and the |a| <= bound slab.
     lat_accel = gain * math.tan(steer)
     new_accel, new_lat_accel = _project_disc_slab(accel, lat_accel, radius, bound)

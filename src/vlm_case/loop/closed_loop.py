@@ -14,6 +14,7 @@ the plant and the lead:
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +27,14 @@ from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
 from vlm_case.loop.log_schema import LogRecorder
 from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
-from vlm_case.loop.outcome import Outcome, StepFacts, classify_step
+from vlm_case.loop.outcome import (
+    AT_REST_MPS,
+    OVERRUN_OUTCOMES,
+    Outcome,
+    StepFacts,
+    classify_step,
+    paper_failure,
+)
 from vlm_case.loop.result import EpisodeResult
 from vlm_case.sim.lead import LeadVehicle
 from vlm_case.sim.plant import Plant
@@ -51,6 +59,14 @@ def _action_problem(output: ControlOutput, vehicle: VehicleParameters) -> str:
     if abs(steer) > vehicle.steer_max_rad + 1e-9:
         return f"steer_rad {steer:.3f} outside +-{vehicle.steer_max_rad}"
     return ""
+
+
+@dataclass(frozen=True, slots=True)
+class _Facts:
+    """What one recorded step tells the rules and the world's advance."""
+
+    step: StepFacts
+    mu_true: float
 
 
 class ClosedLoop:
@@ -104,7 +120,12 @@ class ClosedLoop:
             brake_at = self.route.route_start_s_m + (
                 scenario.lead.brake_trigger_fraction * self.route.length_m
             )
-            self.lead = LeadVehicle(scenario.lead, start_s + spacing + self._half_lengths, brake_at)
+            self.lead = LeadVehicle(
+                scenario.lead,
+                start_s + spacing + self._half_lengths,
+                brake_at,
+                friction=scenario.friction.at,
+            )
         nominal_time = (self.route.route_end_s_m - start_s) / scenario.target_speed_mps
         self.max_time_s = settings.timeout_factor * nominal_time + 30.0
         self._preview = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
@@ -115,7 +136,9 @@ class ClosedLoop:
         self.time_s = 0.0
         self.s_m = start_s
         self.outcome: Outcome | None = None
+        self.paper_outcome: Outcome | None = None
         self.reason = ""
+        self._overrun_until_s: float | None = None
         self._pose = self.route.project(
             self.plant.state.x_m, self.plant.state.y_m, self.plant.state.yaw_rad, s_hint_m=start_s
         )
@@ -164,10 +187,72 @@ class ClosedLoop:
         )
         return observation, self.theta
 
+    @property
+    def done(self) -> bool:
+        """Whether the run is over (an outcome, and no overrun still to drive)."""
+        return self.outcome is not None and self._overrun_until_s is None
+
     def apply(self, output: ControlOutput) -> Outcome | None:
-        """Record the step, apply the termination rules, and advance if the run goes on."""
-        if self.outcome is not None:
+        """Record the step, apply the termination rules, and advance if the run goes on.
+
+        Returns the outcome on the step it is decided, None otherwise. After a lane departure
+        or a heading error the run goes on for its overrun (see :mod:`.outcome`) until the
+        paper's rule fires; :attr:`done` says when nothing is left to drive.
+        """
+        if self.done:
             raise RuntimeError("the run has ended; build a new ClosedLoop")
+        facts, problem = self._record(output)
+        decided = None
+        if problem:
+            # 4. A bad action is never integrated: the run ends as a controller fault.
+            decided = self._finish(Outcome.CONTROLLER_FAULT, f"controller fault: {problem}")
+        elif self.outcome is None:
+            decided = self._decide(facts)
+        if self.outcome is not None:
+            self._end_overrun_if_due(facts, controller_fault=bool(problem))
+            if self._overrun_until_s is None:
+                return decided  # nothing left to drive
+        # 5. Advance the world by one control period.
+        self.plant.advance(
+            steer_rad=output.steer_rad, accel_mps2=output.accel_mps2, friction=facts.mu_true
+        )
+        if self.lead is not None:
+            self.lead.advance(self.config.loop.control_period_s)
+        self.time_s += self.config.loop.control_period_s
+        return decided
+
+    def _decide(self, facts: _Facts) -> Outcome | None:
+        """The outcome this step decides (SPEC's rules, then the timeout), if any."""
+        outcome = classify_step(facts.step, self.config.envelope.standstill_gap_m)
+        if outcome is not None:
+            where = self.s_m - self.route.route_start_s_m
+            self._finish(outcome, f"{outcome} at s = {where:.1f} m of the route")
+            if outcome in OVERRUN_OUTCOMES and self.config.loop.failure_overrun_s > 0.0:
+                self._overrun_until_s = self.time_s + self.config.loop.failure_overrun_s
+            return outcome
+        if self.time_s >= self.max_time_s:
+            return self._finish(Outcome.TIMEOUT, f"no outcome after {self.max_time_s:.0f} s")
+        return None
+
+    def _end_overrun_if_due(self, facts: _Facts, controller_fault: bool) -> None:
+        """During an overrun: stop at the paper's failure, a stop, the route's end or time."""
+        if self._overrun_until_s is None:
+            return
+        failure = paper_failure(facts.step)
+        if failure is not None:
+            self.paper_outcome = failure
+        ended = (
+            failure is not None
+            or controller_fault
+            or facts.step.ego_speed_mps < AT_REST_MPS
+            or facts.step.route_completed
+            or self.time_s >= self._overrun_until_s - 1e-9
+        )
+        if ended:
+            self._overrun_until_s = None
+
+    def _record(self, output: ControlOutput) -> tuple[_Facts, str]:
+        """Log this step; the facts the rules read, and why the action is bad ("" if not)."""
         vehicle, envelope = self.config.vehicle, self.config.envelope
         state, pose = self.plant.state, self._pose
         problem = _action_problem(output, vehicle)
@@ -181,6 +266,8 @@ class ClosedLoop:
         lead_speed = 0.0 if self.lead is None else self.lead.speed_mps
         closing = state.speed_mps - lead_speed
         lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
+        demand = float(friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope))
+        used = output.diagnostics.theta_used
         lead_x, lead_y = math.nan, math.nan
         if self.lead is not None:
             lead_x, lead_y = (float(v) for v in self.route.position_at(self.lead.s_m))
@@ -197,63 +284,55 @@ class ClosedLoop:
             relative_speed_mps=-closing,
             ttc_s=float(time_to_collision_s(np.asarray(gap), np.asarray(closing))),
             mu_true=mu_true,
-            mu_used=self.theta.friction_coeff,
-            o_f_used=self.theta.observability,
+            mu_context=self.theta.friction_coeff,
+            o_f_context=self.theta.observability,
+            mu_used=math.nan if used is None else used.friction_coeff,
+            o_f_used=math.nan if used is None else used.observability,
             accel_cmd_mps2=math.nan if problem else output.accel_mps2,
             steer_cmd_rad=math.nan if problem else output.steer_rad,
             accel_applied_mps2=state.accel_actual_mps2,
             steer_applied_rad=state.steer_rad,
-            friction_usage=float(
-                friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope)
-            ),
+            friction_usage=demand,
+            grip_usage=demand * envelope.friction_margin,
             footprint_clearance_m=clearance,
             lane_width_m=lane_width,
             lead_s_m=math.nan if self.lead is None else self.lead.s_m,
             lead_x_m=lead_x,
             lead_y_m=lead_y,
             lead_speed_mps=lead_speed,
+            lead_accel_mps2=0.0 if self.lead is None else self.lead.accel_mps2,
             solve_time_s=float(output.diagnostics.solve_time_s),
             iterations=int(output.diagnostics.iterations),
             slack_used=float(output.diagnostics.slack_used),
             fallback=bool(output.diagnostics.fallback),
             solver_status=output.diagnostics.status,
+            after_outcome=self.outcome is not None,
         )
-        # 4. A bad action is never integrated: the run ends as a controller fault.
-        if problem:
-            return self._finish(Outcome.CONTROLLER_FAULT, f"controller fault: {problem}")
-        outcome = classify_step(
-            StepFacts(
-                footprint_clearance_m=clearance,
-                heading_error_rad=pose.heading_error_rad,
-                gap_m=gap,
-                ego_speed_mps=state.speed_mps,
-                lead_speed_mps=lead_speed,
-                lead_stopping=self.lead is not None and self.lead.braking,
-                on_route=self.s_m >= self.route.route_start_s_m,
-                route_completed=self.s_m >= self.route.route_end_s_m,
-            ),
-            envelope.standstill_gap_m,
+        step = StepFacts(
+            footprint_clearance_m=clearance,
+            heading_error_rad=pose.heading_error_rad,
+            lateral_offset_m=pose.lateral_offset_m,
+            lane_width_m=lane_width,
+            gap_m=gap,
+            ego_speed_mps=state.speed_mps,
+            lead_speed_mps=lead_speed,
+            lead_stopping=self.lead is not None and self.lead.braking,
+            on_route=self.s_m >= self.route.route_start_s_m,
+            route_completed=self.s_m >= self.route.route_end_s_m,
         )
-        if outcome is not None:
-            where = self.s_m - self.route.route_start_s_m
-            return self._finish(outcome, f"{outcome} at s = {where:.1f} m of the route")
-        if self.time_s >= self.max_time_s:
-            return self._finish(Outcome.TIMEOUT, f"no outcome after {self.max_time_s:.0f} s")
-        # 5. Advance the world by one control period.
-        self.plant.advance(
-            steer_rad=output.steer_rad, accel_mps2=output.accel_mps2, friction=mu_true
-        )
-        if self.lead is not None:
-            self.lead.advance(self.config.loop.control_period_s)
-        self.time_s += self.config.loop.control_period_s
-        return None
+        return _Facts(step, mu_true), problem
 
     def _finish(self, outcome: Outcome, reason: str) -> Outcome:
         self.outcome, self.reason = outcome, reason
+        self.paper_outcome = outcome
         return outcome
 
     def result(self, controller_name: str) -> EpisodeResult:
-        """The finished run's result (raises if the run has not ended)."""
+        """The run's result once its outcome is decided (raises before).
+
+        Called during a failure's overrun (the Gymnasium environment ends its episodes at
+        the outcome), the log and the paper's count stop where the run stopped.
+        """
         if self.outcome is None:
             raise RuntimeError("the run has not ended yet")
         log = self._recorder.arrays()
@@ -265,6 +344,7 @@ class ClosedLoop:
             context_source=self.source.name,
             seed=self.seed,
             outcome=self.outcome,
+            paper_outcome=self.paper_outcome if self.paper_outcome is not None else self.outcome,
             reason=self.reason,
             metrics=compute_metrics(log, lane_width, self.config.vehicle.width_m),
             route_name=self.route.name,

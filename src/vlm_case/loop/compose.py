@@ -32,7 +32,7 @@ class ComposedRun:
     controller: Controller
 
     def drive(self) -> EpisodeResult:
-        """Step the loop with the controller until an outcome; the finished run's result.
+        """Step the loop with the controller until it is done; the finished run's result.
 
         A controller that reads the scene context itself (VLM-MPC) is told each new context
         as the loop receives it.
@@ -41,13 +41,13 @@ class ComposedRun:
         controller.reset()
         reader = controller if isinstance(controller, ContextAware) else None
         told: SceneContext | None = None
-        while True:
+        while not loop.done:
             observation, theta = loop.observe()
             if reader is not None and loop.context is not None and loop.context != told:
                 told = loop.context
                 reader.set_context(told)
-            if loop.apply(controller.act(observation, theta)) is not None:
-                return loop.result(controller.name)
+            loop.apply(controller.act(observation, theta))
+        return loop.result(controller.name)
 
 
 def check_speeds(scenario: Scenario, config: VlmCaseConfig) -> None:

@@ -44,7 +44,10 @@ def _pure_pursuit(config: VlmCaseConfig, route: Route) -> Controller:
 
 def _filtered_pure_pursuit(config: VlmCaseConfig, route: Route) -> Controller:
     return SafetyFilteredController(
-        _pure_pursuit(config, route), config.envelope, config.vehicle.steer_max_rad
+        _pure_pursuit(config, route),
+        config.envelope,
+        config.vehicle.steer_max_rad,
+        config.vehicle.accel_time_constant_s,
     )
 
 

@@ -1,4 +1,9 @@
-"""Per-run metrics of SPEC §6 / the paper's Section 4.4, computed from a run's log."""
+"""Per-run metrics of SPEC §6 / the paper's Section 4.4, computed from a run's log.
+
+The log of a failed run includes its overrun (driven until the paper's end of a failed run),
+so every metric is measured over the stretch the paper measures: the boundary clearance of
+a lane departure is negative, as the paper reports.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+SLACK_TOL = 1e-6
+"""Slack below this counts as none (solver tolerance)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,7 +35,12 @@ class RunMetrics:
         mean_speed_mps: mean speed.
         mean_gap_m: mean gap while a lead was present (nan without one).
         mean_gap_converged_m: mean gap over the second half of the run (nan without a lead).
-        max_friction_usage: largest share of f_m mu_true g the applied action asked for.
+        max_friction_usage: largest share of the envelope's budget on the true road,
+            f_m mu_true g, that the acting action demanded.
+        max_grip_usage: the same as a share of the road's whole grip, mu_true g.
+        fallback_steps: control steps where a fallback replaced the controller's action.
+        slack_steps: steps whose plan used slack on the softened envelope rows (> 1e-6).
+        max_slack_used: the largest total slack of one step's plan.
     """
 
     distance_m: float
@@ -40,11 +53,16 @@ class RunMetrics:
     mean_gap_m: float
     mean_gap_converged_m: float
     max_friction_usage: float
+    max_grip_usage: float
+    fallback_steps: int
+    slack_steps: int
+    max_slack_used: float
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready values (inf and nan become None)."""
         return {
-            key: (value if math.isfinite(value) else None) for key, value in asdict(self).items()
+            key: (value if isinstance(value, int) or math.isfinite(value) else None)
+            for key, value in asdict(self).items()
         }
 
 
@@ -79,4 +97,8 @@ def compute_metrics(
         mean_gap_m=float(np.mean(gap[lead_present])) if lead_present.any() else math.nan,
         mean_gap_converged_m=float(np.mean(gap[half:][later])) if later.any() else math.nan,
         max_friction_usage=float(np.max(log["friction_usage"])) if len(s) else math.nan,
+        max_grip_usage=float(np.max(log["grip_usage"])) if len(s) else math.nan,
+        fallback_steps=int(np.count_nonzero(log["fallback"])),
+        slack_steps=int(np.count_nonzero(log["slack_used"] > SLACK_TOL)),
+        max_slack_used=float(np.max(log["slack_used"], initial=0.0)),
     )

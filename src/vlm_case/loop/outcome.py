@@ -1,4 +1,13 @@
-"""Outcome labels and the termination rules of SPEC §5 (one label per run)."""
+"""Outcome labels and the termination rules of SPEC §5 (one label per run).
+
+A run's outcome follows SPEC §5: a lane departure is the yawed footprint crossing a lane
+edge. The paper ends a failed run later, when the vehicle (its reference point) has left the
+lane or its heading error is past the limit, and reports the boundary clearance reached by
+then (its failed runs average negative clearances). :func:`paper_failure` states that rule;
+the loop keeps driving a failed run, for at most ``LoopConfig.failure_overrun_s``, until it
+fires, so the clearance metric is measured where the paper measures it and the failure is
+also counted the paper's way (``paper_outcome``).
+"""
 
 from __future__ import annotations
 
@@ -32,6 +41,8 @@ class StepFacts:
 
     footprint_clearance_m: float
     heading_error_rad: float
+    lateral_offset_m: float
+    lane_width_m: float
     gap_m: float
     ego_speed_mps: float
     lead_speed_mps: float
@@ -60,3 +71,23 @@ def classify_step(facts: StepFacts, standstill_gap_m: float) -> Outcome | None:
     if facts.route_completed:
         return Outcome.SUCCESS
     return None
+
+
+def paper_failure(facts: StepFacts) -> Outcome | None:
+    """The failure the paper would end a run with at this step, or None.
+
+    A collision; a lane departure once the vehicle's reference point is past the lane edge
+    (|e_y| >= w / 2, a boundary clearance of -w_v / 2); a heading error past the limit.
+    Whichever comes first during a failed run's overrun is its ``paper_outcome``.
+    """
+    if math.isfinite(facts.gap_m) and facts.gap_m <= 0.0:
+        return Outcome.COLLISION
+    if abs(facts.lateral_offset_m) >= 0.5 * facts.lane_width_m:
+        return Outcome.LANE_DEPARTURE
+    if abs(facts.heading_error_rad) > HEADING_LIMIT_RAD:
+        return Outcome.HEADING_ERROR
+    return None
+
+
+OVERRUN_OUTCOMES = frozenset({Outcome.LANE_DEPARTURE, Outcome.HEADING_ERROR})
+"""Failures after which the loop drives on until :func:`paper_failure` fires."""

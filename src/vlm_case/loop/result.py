@@ -22,7 +22,10 @@ class EpisodeResult:
         controller: the controller's name.
         context_source: the context source's name.
         seed: the run's seed.
-        outcome: the one outcome label.
+        outcome: the one outcome label (SPEC §5).
+        paper_outcome: the outcome as the paper counts it (a failure's mode at the point the
+            paper ends a failed run; see :mod:`vlm_case.loop.outcome`); equal to
+            ``outcome`` for every other run.
         reason: a sentence on why the run ended.
         metrics: the run's metrics.
         route_name: the course driven.
@@ -37,6 +40,7 @@ class EpisodeResult:
     context_source: str
     seed: int
     outcome: Outcome
+    paper_outcome: Outcome
     reason: str
     metrics: RunMetrics
     route_name: str
@@ -66,6 +70,7 @@ class EpisodeResult:
             "context_source": self.context_source,
             "seed": self.seed,
             "outcome": str(self.outcome),
+            "paper_outcome": str(self.paper_outcome),
             "reason": self.reason,
             "log_schema_version": LOG_SCHEMA_VERSION,
             **self.metrics.to_json(),

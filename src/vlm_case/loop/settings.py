@@ -17,10 +17,15 @@ class LoopConfig:
         context_period_s: how often the context is refreshed.
         start_s_m: where the ego starts on the run-up (at rest, lane centre).
         start_gap_m: initial bumper-to-bumper spacing to the lead.
-        preview_horizon_m: how far ahead the observation previews the lane curvature.
+        preview_horizon_m: how far ahead the observation previews the lane curvature (300 m:
+            the envelope's anticipation needs a curve in view a stopping distance beyond
+            the MPC's horizon; see :mod:`vlm_case.envelope.anticipation`).
         preview_step_m: spacing of the preview samples.
         timeout_factor: a run times out after this many times the route time at target speed
             (plus 30 s).
+        failure_overrun_s: after a lane departure or a heading error, drive on for at most
+            this long, until the paper's end of a failed run (see
+            :func:`vlm_case.loop.outcome.paper_failure`); 0 ends the run at once.
         offset_jitter_m: std of the initial lateral offset (per seed).
         spacing_jitter_m: std of the initial spacing to the lead (per seed).
         gap_noise_m, offset_noise_m, heading_noise_rad, speed_noise_mps: sensor noise stds.
@@ -31,9 +36,10 @@ class LoopConfig:
     context_period_s: float = 2.0
     start_s_m: float = 10.0
     start_gap_m: float = 30.0
-    preview_horizon_m: float = 150.0
+    preview_horizon_m: float = 300.0
     preview_step_m: float = 5.0
     timeout_factor: float = 3.0
+    failure_overrun_s: float = 3.0
     offset_jitter_m: float = 0.05
     spacing_jitter_m: float = 1.0
     gap_noise_m: float = 0.1
@@ -52,6 +58,7 @@ class LoopConfig:
         ):
             require_positive(name, getattr(self, name))
         for name in (
+            "failure_overrun_s",
             "start_s_m",
             "start_gap_m",
             "offset_jitter_m",

@@ -46,6 +46,15 @@ def find_ffmpeg() -> str | None:
     return str(imageio_ffmpeg.get_ffmpeg_exe())
 
 
+def theta_shown(log: dict[str, FloatArray]) -> tuple[FloatArray, FloatArray]:
+    """The theta the controller used, where it used one; the context's elsewhere."""
+    used = np.isfinite(log["mu_used"])
+    return (
+        np.where(used, log["mu_used"], log["mu_context"]),
+        np.where(used, log["o_f_used"], log["o_f_context"]),
+    )
+
+
 def envelope_margins(log: dict[str, FloatArray], envelope: EnvelopeConfig) -> dict[str, FloatArray]:
     """d_lon and the gap margin at every logged step (NumPy envelope on the logged state)."""
     gap = np.where(np.isfinite(log["gap_m"]), log["gap_m"], np.inf)
@@ -60,7 +69,7 @@ def envelope_margins(log: dict[str, FloatArray], envelope: EnvelopeConfig) -> di
         curvature_ahead_1pm=np.zeros_like(gap),
     )
     action = Action(log["accel_applied_mps2"], log["steer_applied_rad"])
-    evaluation = evaluate_envelope(state, action, (log["mu_used"], log["o_f_used"]), envelope)
+    evaluation = evaluate_envelope(state, action, theta_shown(log), envelope)
     d_lon = np.asarray(evaluation.d_lon_m, dtype=np.float64)
     return {"d_lon_m": d_lon, "gap_margin_m": gap - d_lon}
 
@@ -126,6 +135,7 @@ def _frames(
     layout = TOWN_LAYOUTS.get(town, SceneLayout())
     appearance = appearance_for(SCENARIO_CONDITIONS[condition_id], np.random.default_rng(seed))
     margins = envelope_margins(log, envelope)
+    mu_shown, o_f_shown = theta_shown(log)
     width, height = size
     font = ImageFont.load_default(size=max(10, height // 26))
     labels = " / ".join(context.to_json_dict().values())
@@ -147,7 +157,7 @@ def _frames(
             gap = float(log["gap_m"][i])
             lines = [
                 f"{summary.get('controller', '')}  {condition_id}: {labels}",
-                f"theta: mu {log['mu_used'][i]:.2f}  o_f {log['o_f_used'][i]:.2f}",
+                f"theta: mu {mu_shown[i]:.2f}  o_f {o_f_shown[i]:.2f}",
                 f"t {log['time_s'][i]:5.1f} s  v {3.6 * log['speed_mps'][i]:5.1f} km/h",
                 f"friction use {log['friction_usage'][i]:.2f}  "
                 f"lane clearance {log['footprint_clearance_m'][i]:.2f} m",

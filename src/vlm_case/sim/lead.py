@@ -1,17 +1,27 @@
 """The lead vehicle: a point on the ego's lane that follows a speed profile (SPEC §5).
 
 Profiles: ``constant_speed`` (accelerate from rest at up to 4 m/s^2 to the lead speed, then
-hold it) and ``brake_to_stop`` (the same, then a hard brake at 6 m/s^2 to a stop once the
-lead reaches 40 % of the route). The lead's motion is exact for piecewise-constant
-acceleration, so it needs no integrator.
+hold it) and ``brake_to_stop`` (the same, then a hard brake commanded at 6 m/s^2 to a stop
+once the lead reaches 40 % of the route).
+
+The lead is a car on the same road: by default (``brake_model: friction_limited``) what it
+achieves is bounded by the friction under it, |a| <= eta mu(s) g, with eta = 0.95 (a car
+with ABS reaches 0.9-1.0 of mu g), both braking and accelerating. On snow (mu 0.2) its
+"hard brake to a stop" is 1.86 m/s^2, as for a physical lead in CARLA. ``ideal`` brakes and
+accelerates as commanded on any surface: a stress test, named as such in the scenario id.
+
+The lead's motion is exact for piecewise-constant acceleration, so it needs no integrator
+(the friction is read at the start of each event-free stretch of a step).
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
+from vlm_case.sim.friction import GRAVITY_MPS2
 from vlm_case.validation import require_in_range, require_non_negative, require_positive
 
 
@@ -22,6 +32,13 @@ class LeadProfile(enum.StrEnum):
     BRAKE_TO_STOP = "brake_to_stop"
 
 
+class LeadBrakeModel(enum.StrEnum):
+    """Whether the road bounds what the lead achieves."""
+
+    FRICTION_LIMITED = "friction_limited"  # |a| <= eta mu g: a car on the same road
+    IDEAL = "ideal"  # as commanded on any surface (a stress test)
+
+
 @dataclass(frozen=True, slots=True)
 class LeadParameters:
     """A lead vehicle's profile.
@@ -30,9 +47,11 @@ class LeadParameters:
         profile: constant speed, or brake to a stop at a trigger point.
         speed_mps: the speed the lead accelerates to and holds.
         accel_mps2: acceleration from rest (the paper's 4 m/s^2).
-        brake_mps2: hard-brake deceleration (6 m/s^2, the envelope's b_L).
+        brake_mps2: the hard brake it commands (6 m/s^2, the envelope's b_L).
         brake_trigger_fraction: share of the route length at which braking starts.
         length_m: lead vehicle length (bumper-to-bumper gaps use it).
+        brake_model: friction-limited (default) or ideal.
+        friction_efficiency: eta, the share of mu g the friction-limited lead reaches.
     """
 
     profile: LeadProfile = LeadProfile.CONSTANT_SPEED
@@ -41,10 +60,17 @@ class LeadParameters:
     brake_mps2: float = 6.0
     brake_trigger_fraction: float = 0.4
     length_m: float = 4.7
+    brake_model: LeadBrakeModel = LeadBrakeModel.FRICTION_LIMITED
+    friction_efficiency: float = 0.95
 
     def __post_init__(self) -> None:
         if not isinstance(self.profile, LeadProfile):
             raise ValueError(f"profile: expected one of {', '.join(LeadProfile)}")
+        if not isinstance(self.brake_model, LeadBrakeModel):
+            raise ValueError(f"brake_model: expected one of {', '.join(LeadBrakeModel)}")
+        require_in_range(
+            "friction_efficiency", self.friction_efficiency, 0.0, 1.0, low_inclusive=False
+        )
         require_non_negative("speed_mps", self.speed_mps)
         require_positive("accel_mps2", self.accel_mps2)
         require_positive("brake_mps2", self.brake_mps2)
@@ -52,23 +78,53 @@ class LeadParameters:
         require_positive("length_m", self.length_m)
 
 
-class LeadVehicle:
-    """The lead's arc length and speed along the course, advanced on the simulator clock."""
+def _uniform_dry(s_m: float) -> float:
+    del s_m
+    return 0.8
 
-    def __init__(self, parameters: LeadParameters, start_s_m: float, brake_at_s_m: float) -> None:
+
+class LeadVehicle:
+    """The lead's arc length and speed along the course, advanced on the simulator clock.
+
+    Args:
+        parameters: its profile.
+        start_s_m: where it starts (course arc length of its centre).
+        brake_at_s_m: where a ``brake_to_stop`` profile starts braking.
+        friction: road friction at a course arc length (the scenario's profile; a dry
+            road, mu 0.8, if omitted).
+    """
+
+    def __init__(
+        self,
+        parameters: LeadParameters,
+        start_s_m: float,
+        brake_at_s_m: float,
+        friction: Callable[[float], float] = _uniform_dry,
+    ) -> None:
         self.parameters = parameters
         self.s_m = start_s_m
         self.speed_mps = 0.0
         self.braking = False
         self._brake_at_s_m = brake_at_s_m
+        self._friction = friction
+
+    @property
+    def grip_limit_mps2(self) -> float:
+        """The largest |acceleration| the road under the lead allows (inf when ideal)."""
+        p = self.parameters
+        if p.brake_model is LeadBrakeModel.IDEAL:
+            return math.inf
+        return p.friction_efficiency * self._friction(self.s_m) * GRAVITY_MPS2
 
     @property
     def accel_mps2(self) -> float:
-        """The acceleration the profile asks for now."""
+        """The acceleration the lead achieves now: the profile's, bounded by its grip."""
         p = self.parameters
         if self.braking:
-            return -p.brake_mps2 if self.speed_mps > 0.0 else 0.0
-        return p.accel_mps2 if self.speed_mps < p.speed_mps else 0.0
+            return -min(p.brake_mps2, self.grip_limit_mps2) if self.speed_mps > 0.0 else 0.0
+        if self.speed_mps < p.speed_mps:
+            return min(p.accel_mps2, self.grip_limit_mps2)
+        return 0.0
 
     def advance(self, dt_s: float) -> None:
         """Move the lead on by ``dt_s`` exactly, splitting the step at each profile event.

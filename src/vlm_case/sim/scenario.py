@@ -15,7 +15,7 @@ from vlm_case.context.conditions import get_condition
 from vlm_case.context.labels import SceneContext
 from vlm_case.context.mapping import MappingConfig
 from vlm_case.sim.friction import FrictionProfile
-from vlm_case.sim.lead import LeadParameters, LeadProfile
+from vlm_case.sim.lead import LeadBrakeModel, LeadParameters, LeadProfile
 from vlm_case.validation import InvalidInputError, require_positive
 
 KPH = 1.0 / 3.6
@@ -72,9 +72,12 @@ class Scenario:
 
     @property
     def scenario_id(self) -> str:
-        """A stable id, e.g. ``town04-C3-90``."""
+        """A stable id, e.g. ``town04-C3-90`` (``-ideal-lead`` when the lead ignores grip)."""
         swept = self.lead.speed_mps if self.lead is not None else self.target_speed_mps
-        return f"{self.town}-{self.condition_id}-{round(swept / KPH)}"
+        ideal = self.lead is not None and self.lead.brake_model is LeadBrakeModel.IDEAL
+        return f"{self.town}-{self.condition_id}-{round(swept / KPH)}" + (
+            "-ideal-lead" if ideal else ""
+        )
 
 
 def make_scenario(

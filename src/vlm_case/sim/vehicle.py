@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.sim.friction import GRAVITY_MPS2
 from vlm_case.sim.tyres import (
     lateral_force_combined,
     lateral_force_pure,
@@ -62,7 +63,6 @@ STATE_NAMES = (
 )
 """Plant state, in order: CommonRoad's nine STD states, then the lagged acceleration."""
 
-GRAVITY_MPS2 = 9.81
 
 TOP_SPEED_BAND_MPS = 2.0
 """The drive force fades to zero over this speed band below the vehicle's top speed."""

@@ -107,6 +107,10 @@ class MpcConfig:
             is cached on disk (:mod:`vlm_case.codegen`).
         rti_backup: when fatrop or IPOPT fails, try one real-time iteration of the same
             problem before the braking fallback.
+        anticipation: with the envelope, keep every predicted speed under the curve-speed
+            profile of :mod:`vlm_case.envelope.anticipation` (softened like the RSS rows, at
+            the slack weights), so that the plan can reach every curve of the preview at
+            its friction limit, not only those within the horizon.
         smoothing: widths of the smooth max/abs inside the envelope rows.
         weights: the cost weights.
     """
@@ -139,6 +143,7 @@ class MpcConfig:
     rti_backup: bool = True
     braking_floor_mps2: float = 0.5
     compile_mode: CompileMode = CompileMode.AUTO
+    anticipation: bool = True
     smoothing: SmoothingWidths = field(
         default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )

@@ -29,6 +29,11 @@ from vlm_case.control.mpc.config import MpcConfig, SolverKind, VariantFlags
 from vlm_case.control.mpc.layout import NX, STATE, ParameterLayout
 from vlm_case.control.mpc.problem import MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
+from vlm_case.envelope.anticipation import (
+    STRAIGHT_SPEED_MPS,
+    curve_speed_profile_mps,
+    speed_limit_at_mps,
+)
 from vlm_case.envelope.envelope import DEFAULT_LANE_WIDTH_M, Action, evaluate_envelope
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.envelope.safety_filter import filter_action
@@ -227,13 +232,16 @@ class MpcController:
         )
         return EnvelopeParameters(friction, observability)
 
-    def _stage_curvatures(
+    def _stage_road(
         self, observation: Observation, friction: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Curvature at each stage, and the largest |curvature| over its stopping distance.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The road as each stage meets it: curvature, braking curvature, speed limit.
 
         Stages sit at the arc lengths the previous plan predicts (the current speed on the
-        first step); the braking window of each is its stopping distance at its speed.
+        first step). Returns the curvature at stages 0 .. N-1, the largest |curvature| within
+        each one's stopping distance (the shared-budget braking of its RSS row), and the
+        anticipation speed limit at the states x_1 .. x_N (no limit without the envelope or
+        with ``anticipation`` off).
         """
         n, dt = self.config.horizon_steps, self.config.step_s
         if self._previous is not None:
@@ -241,11 +249,18 @@ class MpcController:
         else:
             speeds = np.full(n, observation.speed_mps)
         speeds = np.maximum(speeds, 0.0)
-        stage_s = observation.s_m + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt)])
+        positions = observation.s_m + np.concatenate([[0.0], np.cumsum(speeds * dt)])
+        stage_s, next_s = positions[:-1], positions[1:]
         preview_s, preview_k = observation.preview_s_m, observation.preview_curvature_1pm
         curvature = np.interp(stage_s, preview_s, preview_k)
         window = stopping_window_m(speeds, friction, self.envelope)
-        return curvature, curvature_over_window(preview_s, preview_k, stage_s, window)
+        braking_curvature = curvature_over_window(preview_s, preview_k, stage_s, window)
+        if self.flags.use_envelope and self.config.anticipation:
+            profile = curve_speed_profile_mps(preview_s, preview_k, friction, self.envelope)
+            limits = speed_limit_at_mps(next_s, preview_s, profile)
+        else:
+            limits = np.full(n, STRAIGHT_SPEED_MPS)
+        return curvature, braking_curvature, limits
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
         problem = self._problem
@@ -295,11 +310,12 @@ class MpcController:
         )
         if not np.isfinite(x0).all():
             return x0, np.empty(0)
-        curvature, curvature_max = self._stage_curvatures(observation, used.friction_coeff)
+        curvature, curvature_max, limits = self._stage_road(observation, used.friction_coeff)
         parameters = self._problem.layout.pack(
             x0,
             curvature,
             curvature_max,
+            limits,
             used.friction_coeff,
             min(used.observability, MAX_OBSERVABILITY),
             speed_ref,
@@ -360,6 +376,7 @@ class MpcController:
                 fallback=False,
                 reason="over the time budget" if late else "",
                 active_constraints=self._active_first_stage(constraints),
+                theta_used=used,
             ),
         )
 
@@ -507,5 +524,6 @@ class MpcController:
                 status=status,
                 fallback=True,
                 reason=reason,
+                theta_used=theta,
             ),
         )

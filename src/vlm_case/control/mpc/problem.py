@@ -80,7 +80,7 @@ class MpcProblem:
     @cached_property
     def hard_rows(self) -> np.ndarray:
         """Indices of the constraints that must hold (not the slackened envelope rows)."""
-        soft = ("rss", "latL", "latR", "corner", "path")
+        soft = ("rss", "latL", "latR", "corner", "path", "anticip")
         return np.array(
             [i for i, name in enumerate(self.constraint_names) if not name.startswith(soft)],
             dtype=np.intp,
@@ -108,10 +108,11 @@ class MpcProblem:
 
     @cached_property
     def slack_indices(self) -> np.ndarray:
-        """Indices of the RSS and lateral slacks of every stage in the decision vector."""
+        """Indices of the envelope rows' slacks (RSS, lateral, anticipation) of every stage."""
         stride = NX + NU
         stages = np.arange(self.layout.horizon)[:, None] * stride + NX
-        columns = [CONTROL.index(name) for name in ("slack_lon", "slack_left", "slack_right")]
+        names = ("slack_lon", "slack_left", "slack_right", "speed_excess")
+        columns = [CONTROL.index(name) for name in names]
         return np.asarray(stages + np.array(columns)[None, :]).ravel()
 
     @cached_property
@@ -200,6 +201,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
     x0 = p[:NX]
     curvature = p[NX : NX + n]
     curvature_max = p[NX + n : NX + 2 * n]
+    speed_limit = p[layout.speed_limits]
     friction, observability, speed_ref, lead_flag, follow_flag, lane_width = (
         p[layout.scalar(name)] for name in SCALARS
     )
@@ -212,8 +214,8 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
     lbx: list[float] = []
     ubx: list[float] = []
     inf = float("inf")
-    u_low = [config.accel_min_mps2, -config.steer_max_rad, 0.0, 0.0, 0.0, 0.0, 0.0]
-    u_high = [config.accel_max_mps2, config.steer_max_rad, inf, inf, inf, inf, inf]
+    u_low = [config.accel_min_mps2, -config.steer_max_rad, *[0.0] * (NU - 2)]
+    u_high = [config.accel_max_mps2, config.steer_max_rad, *[inf] * (NU - 2)]
     for k in range(n + 1):
         variables.append(xs[k])
         lbx += [-inf] * NX
@@ -269,7 +271,9 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
         current_stage = k
         x, u = xs[k], us[k]
         e_y, e_psi, v, s, dv, a_act, a_prev, d_prev = (x[i] for i in range(NX))
-        accel, steer, slack_lon, slack_left, slack_right, corner, path = (u[i] for i in range(NU))
+        accel, steer, slack_lon, slack_left, slack_right, corner, path, excess = (
+            u[i] for i in range(NU)
+        )
         # 1. Dynamics (and the initial state), as fatrop expects them.
         next_state = _dynamics(x, u, curvature[k], config, rows.wheelbase_m)
         for i in range(NX):
@@ -327,6 +331,10 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
             add(lead_flag * (terms.d_lon_m - s) - slack_lon, -inf, 0.0, f"rss{k}")
             add(terms.drift_left_m - terms.clearance_left_m - slack_left, -inf, 0.0, f"latL{k}")
             add(terms.drift_right_m - terms.clearance_right_m - slack_right, -inf, 0.0, f"latR{k}")
+            if config.anticipation:
+                # The anticipation profile on x_{k+1} (v_{k+1} = v_k + dt a_act,k), softened.
+                v_next = v + config.step_s * a_act
+                add(v_next - speed_limit[k] - excess, -inf, 0.0, f"anticip{k}")
         # 5. Stage cost: squared residuals plus the exact (L1) penalties.
         tracking(x)
         square(weights.accel, accel)
@@ -334,12 +342,12 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
         square(weights.accel_rate, accel - a_prev)
         square(weights.steer_rate, steer - d_prev)
         square(weights.corner_quadratic, corner)
-        for slack in (slack_lon, slack_left, slack_right):
+        for slack in (slack_lon, slack_left, slack_right, excess):
             square(weights.slack_quadratic, slack)
         linear_cost.append(
             weights.corner_linear * corner
             + weights.path_demand * path
-            + weights.slack_linear * (slack_lon + slack_left + slack_right)
+            + weights.slack_linear * (slack_lon + slack_left + slack_right + excess)
         )
     tracking(xs[n], weights.terminal)
     residual = ca.vertcat(*residuals)
