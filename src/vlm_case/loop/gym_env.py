@@ -8,7 +8,7 @@ The agent plays the controller: each step it sends ``[accel_mps2, steer_rad]`` f
 control period (50 ms) and receives the lane-frame observation as a float32 vector:
 
     [e_y, e_psi, v, a_actual, delta_actual, gap (capped), v_lead - v, lead_valid,
-     mu, o_f, target speed, curvature preview at 0, 5, ..., 150 m]
+     mu, o_f, target speed, curvature preview at 0, 5, ..., 300 m]
 
 The reward is progress along the route in units of the target speed, minus a small lane-
 keeping penalty; a run that ends in any failure outcome costs 100. ``info`` carries the
