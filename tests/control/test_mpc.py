@@ -256,6 +256,37 @@ def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:
     assert free.accel_mps2 > 0.0
 
 
+@pytest.mark.parametrize(
+    ("status", "falls_back"),
+    [("maximum iterations reached", False), ("primal infeasible", True)],
+)
+def test_vlm_mpc_applies_a_capped_qp_iterate_and_brakes_on_a_failed_one(
+    status: str, falls_back: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from vlm_case.control.vlm_mpc.controller import VlmMpcController
+    from vlm_case.sim.route import load_route
+
+    controller = VlmMpcController(load_route("town04"))
+    solve: Any = controller._solver
+
+    class Capped:
+        def __call__(self, **arguments: object) -> object:
+            return solve(**arguments)
+
+        def stats(self) -> dict[str, object]:
+            return {"success": False, "return_status": status}
+
+    monkeypatch.setattr(controller, "_solver", Capped())
+    output = controller.act(_observation(speed_mps=10.0), DRY)
+    assert output.diagnostics.fallback is falls_back
+    assert output.diagnostics.status == status
+    if falls_back:
+        assert output.accel_mps2 == controller.config.accel_min_mps2
+        assert status in output.diagnostics.reason
+    else:
+        assert output.accel_mps2 > 0.0  # its own (free-road) action
+
+
 def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
     strict = make_mpc("case-mpc", MpcConfig(time_budget_s=1e-9, enforce_time_budget=True))
     output = strict.act(_observation(), DRY)

@@ -29,6 +29,9 @@ from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
 from vlm_case.control.pure_pursuit import PositionSource, follow_lane_steer_rad
 from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 
+USABLE_QP_STATUSES = frozenset({"solved", "solved inaccurate", "maximum iterations reached"})
+"""OSQP statuses whose iterate is applied."""
+
 
 class VlmMpcController:
     """The VLM-MPC baseline (see module docstring).
@@ -87,7 +90,11 @@ class VlmMpcController:
             rows.append(follow * (c.standstill_m + c.min_headway_s * v - gap) - slack[k])
             a_prev = accel[k]
         qp = {"x": ca.vertcat(accel, slack), "p": p, "f": cost, "g": ca.vertcat(*rows)}
-        options: dict[str, Any] = {"print_time": False, "osqp": {"verbose": False}}
+        options: dict[str, Any] = {
+            "print_time": False,
+            "error_on_fail": False,
+            "osqp": {"verbose": False},
+        }
         return ca.qpsol("vlm_mpc", "osqp", qp, options)
 
     def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
@@ -122,9 +129,16 @@ class VlmMpcController:
         try:
             result = self._solver(p=parameters, lbx=lower, ubx=upper, lbg=-np.inf, ubg=0.0)
             accel = float(np.asarray(result["x"]).ravel()[0])
-            status = str(self._solver.stats().get("return_status", "ok"))
+            stats = self._solver.stats()
+            status = str(stats.get("return_status", "ok"))
         except RuntimeError as error:
             accel, fallback, reason, status = c.accel_min_mps2, True, f"QP failed: {error}", "error"
+        else:
+            # OSQP stopping at its iteration cap (near standstill, where the problem turns
+            # degenerate) still gives a usable, nearly feasible first action; anything else
+            # that is not a solution (infeasible, non-convex) brakes.
+            if not stats.get("success", False) and status not in USABLE_QP_STATUSES:
+                accel, fallback, reason = c.accel_min_mps2, True, f"QP failed: {status}"
         if not np.isfinite(accel):
             accel, fallback, reason = c.accel_min_mps2, True, "QP returned a non-finite action"
         accel = min(max(accel, c.accel_min_mps2), c.accel_max_mps2)
