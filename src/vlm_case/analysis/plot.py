@@ -1,5 +1,8 @@
 """Figures of one stored run: bird's-eye path coloured by speed, e_y, speed and gap by distance.
 
+A failed run's overrun (driven on after its outcome, to where the paper ends a failed run)
+is shaded.
+
 Plotting reads only the stored run (never the route or the simulator): the lane is rebuilt
 from the logged pose and lane-frame offsets, so a figure always shows the run on disk.
 """
@@ -66,12 +69,16 @@ def plot_run(run: StoredRun, out_path: Path) -> Path:
         ("gap to lead (m)", log["gap_m"]),
     ]
     first = None
+    overrun = np.flatnonzero(log["after_outcome"])
     for row, (label, values) in enumerate(panels):
         axis = figure.add_subplot(grid[row, 1], sharex=first)
         first = first if first is not None else axis
         axis.plot(distance, values, linewidth=1.0)
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
+        if overrun.size:
+            # After a failure the run was driven on to the paper's end of it: shade that.
+            axis.axvspan(distance[overrun[0]], distance[-1], color="tab:red", alpha=0.12)
         if row == 0:
             width = float(run.config.get("vehicle", {}).get("width_m", 1.9))
             limit = 0.5 * (float(np.median(log["lane_width_m"])) - width)
