@@ -5,7 +5,7 @@ build their runs here, so whatever the configuration says (envelope, vehicle, lo
 controller and its solver) is what every part of the run uses, and what the run saves.
 
     run = compose_run(config, scenario, seed=1)   # the loop and the controller it names
-    result = run.drive()                          # until one outcome
+    result = run.drive()                          # until the run is done
 """
 
 from __future__ import annotations
