@@ -19,7 +19,7 @@ import pytest
 
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import Observation
-from vlm_case.control.mpc.controller import DOMAIN
+from vlm_case.control.mpc.domain import DOMAIN
 from vlm_case.control.mpc.variants import make_mpc
 
 PREVIEW_M = np.arange(0.0, 151.0, 5.0)

@@ -16,17 +16,18 @@ Each control step:
 
 from __future__ import annotations
 
-import enum
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
+from vlm_case.control.mpc.attempt import AttemptKind, SolveAttempt, error_attempt
 from vlm_case.control.mpc.config import MpcConfig, SolverKind, VariantFlags
-from vlm_case.control.mpc.layout import NX, STATE, ParameterLayout
+from vlm_case.control.mpc.domain import DOMAIN, implausible_problem_data
+from vlm_case.control.mpc.layout import NX
 from vlm_case.control.mpc.problem import MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.anticipation import (
@@ -48,134 +49,6 @@ NO_LEAD_GAP_M = 1000.0
 
 MAX_OBSERVABILITY = 1.0 - 1e-9
 """o_f is kept just below 1 so the margin's (1 - o_f)^alpha stays differentiable."""
-
-
-@dataclass(frozen=True, slots=True)
-class ValidatedDomain:
-    """The problem data the MPC is solved for; outside it the braking fallback acts.
-
-    fatrop is fast and robust inside this domain (fuzzed with random, unrelated consecutive
-    states: no solve above 20 ms in 8,000), but given a physically absurd state it can
-    enter a restoration phase that never returns (seen at |e_psi| 1.35 rad with a 0.9 1/m
-    curve at 11 m/s, and with non-finite data). The bounds hold a margin over what the
-    closed loop produces: the route loader caps |curvature| at 0.2 1/m, the loop ends a run
-    at |e_psi| > 0.5 rad or when the car leaves its lane, and the vehicle's top speed is
-    60 m/s.
-    """
-
-    max_speed_mps: float = 70.0
-    max_curvature_1pm: float = 0.25
-    max_heading_error_rad: float = 1.0
-    max_lateral_offset_m: float = 10.0
-    max_lane_width_m: float = 10.0
-    max_accel_mps2: float = 15.0
-
-
-DOMAIN = ValidatedDomain()
-
-
-WARM_START_BOUND = 1e5
-"""An RTI iterate with any entry beyond this is dropped rather than kept as a warm start."""
-
-
-class AttemptKind(enum.StrEnum):
-    """What one solver call delivered."""
-
-    USABLE = "usable"  # converged, or stopped at a primal-feasible iterate
-    UNUSABLE = "unusable"  # stopped elsewhere; the fallback (or the backup) must act
-    ERROR = "error"  # the solver raised
-
-
-@dataclass(frozen=True)
-class SolveAttempt:
-    """One solver call's result (the caller decides what to keep of it).
-
-    Attributes:
-        kind: usable, unusable or error.
-        rti: whether it was a real-time iteration (whose iterate is kept even when unusable).
-        backup: whether it was the RTI backup of a failed primary solve.
-        solution, constraints, multipliers: the solver's iterate (empty after an error).
-        iterations: solver iterations.
-        status: the solver's return status (or the error).
-        reason: a sentence for the diagnostics when unusable.
-        accel_mps2, steer_rad: the first action of the plan.
-    """
-
-    kind: AttemptKind
-    rti: bool
-    backup: bool
-    solution: np.ndarray
-    constraints: np.ndarray
-    multipliers: tuple[np.ndarray, np.ndarray]
-    iterations: int
-    status: str
-    reason: str
-    accel_mps2: float
-    steer_rad: float
-
-    @property
-    def usable(self) -> bool:
-        """Whether the first action may be applied."""
-        return self.kind is AttemptKind.USABLE
-
-    @property
-    def keeps_iterate(self) -> bool:
-        """Whether the iterate is the next warm start.
-
-        A usable plan is. In the RTI mode an unusable iterate is too (the iteration goes on
-        improving it from step to step) while it stays bounded. The RTI backup's unusable
-        iterate is not: warm-starting fatrop from a far-infeasible point sent it into a
-        restoration phase that never returned (found by fuzzing the controller).
-        """
-        if self.usable:
-            return True
-        if self.kind is AttemptKind.ERROR or not self.rti or self.backup:
-            return False
-        return bool(np.abs(self.solution).max(initial=0.0) < WARM_START_BOUND)
-
-
-def _error_attempt(message: str, rti: bool, backup: bool) -> SolveAttempt:
-    empty = np.empty(0)
-    return SolveAttempt(
-        AttemptKind.ERROR,
-        rti,
-        backup,
-        empty,
-        empty,
-        (empty, empty),
-        0,
-        "error",
-        message,
-        math.nan,
-        math.nan,
-    )
-
-
-def implausible_problem_data(
-    x0: np.ndarray, parameters: np.ndarray, layout: ParameterLayout
-) -> str:
-    """Why this step's problem is not solved ("" if it lies in :data:`DOMAIN`)."""
-    if not np.isfinite(x0).all():
-        return "initial state is not finite"
-    if not np.isfinite(parameters).all():
-        return "problem data is not finite"
-    d = DOMAIN
-    curvature = float(np.abs(parameters[layout.curvatures]).max(initial=0.0))
-    checks = (
-        (abs(x0[STATE.index("v")]), d.max_speed_mps, "speed", "m/s"),
-        (abs(parameters[layout.scalar("speed_ref")]), d.max_speed_mps, "reference speed", "m/s"),
-        (curvature, d.max_curvature_1pm, "curvature", "1/m"),
-        (abs(x0[STATE.index("e_psi")]), d.max_heading_error_rad, "heading error", "rad"),
-        (abs(x0[STATE.index("e_y")]), d.max_lateral_offset_m, "lateral offset", "m"),
-        (abs(x0[STATE.index("a_act")]), d.max_accel_mps2, "acceleration", "m/s^2"),
-        (parameters[layout.scalar("lane_width")], d.max_lane_width_m, "lane width", "m"),
-    )
-    for value, limit, what, unit in checks:
-        if value > limit:
-            return f"{what} {value:.3g} {unit} is outside the MPC's domain (<= {limit:g})"
-    if parameters[layout.scalar("lane_width")] <= 0.0:
-        return "lane width is not positive"
-    return ""
 
 
 class MpcController:
@@ -405,7 +278,7 @@ class MpcController:
             result = problem.solver(**arguments)
             stats = problem.solver.stats()
         except RuntimeError as error:
-            return _error_attempt(f"solver error: {error}", rti, backup)
+            return error_attempt(f"solver error: {error}", rti, backup)
         solution = np.asarray(result["x"]).ravel()
         constraints = np.asarray(result["g"]).ravel()
         lam_g = np.asarray(result["lam_g"]).ravel()
