@@ -4,11 +4,14 @@ Each control step:
 
 1. theta in use: the context's mu and o_f, or the nominal values for what is not adapted.
 2. The initial state from the observation, the curvature at the arc lengths the previous
-   plan predicts (the current speed on the first step) and the largest curvature ahead of
-   every stage (for the shared-budget braking).
+   plan predicts (the current speed on the first step), the largest curvature ahead of
+   every stage (for the shared-budget braking) and the curve-speed limit of every predicted
+   state (:mod:`vlm_case.envelope.anticipation`).
 3. Speed reference: the lead's speed while following within the follow range, the target
    speed otherwise (never above the target).
-4. Solve, warm-started from the previous solution shifted by one step.
+4. Outside the validated domain (:mod:`.domain`) no solver is called: the fallback acts.
+   Otherwise solve, warm-started from the previous solution shifted by one step; a failed
+   fatrop or IPOPT solve gets one real-time iteration of the same problem first.
 5. Apply the first action if the solver converged or stopped at a primal-feasible point;
    otherwise apply the fallback: brake at the envelope's b(mu) while holding the lane, passed
    through the safety filter so that it lies in U_safe.
