@@ -1,7 +1,8 @@
 """The paper's lead-braking group (C1-C3, two towns, three lead speeds) for every controller.
 
 Run: ``python scripts/lead_braking_group.py [--seeds 0 1 2] [--workers 2] [--out FILE.json]``
-(``--lead-efficiency`` and ``--lead-brake-mps2`` vary the lead for sensitivity studies).
+(``--lead-efficiency`` and ``--lead-brake-mps2`` vary the lead for sensitivity studies;
+``--context`` picks the context backend, the oracle unless told).
 
 Every run is composed with :func:`vlm_case.loop.compose.compose_run` from the default
 configuration, exactly as ``vlm-case run`` composes it; the script prints the paper's Table
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.backends import BACKENDS
 from vlm_case.loop.compose import compose_run
 from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, make_scenario
 
@@ -61,15 +63,19 @@ PUBLISHED = {  # (success %, failures/km, min TTC s) from the paper's Tables 3 a
 }
 
 
-Task = tuple[str, str, str, float, int, float, float]
+Task = tuple[str, str, str, float, int, float, float, str]
 
 
 def run_one(task: Task) -> dict[str, Any]:
     """One run's summary, with its wall time."""
-    controller, town, condition, speed_kph, seed, efficiency, brake_mps2 = task
+    controller, town, condition, speed_kph, seed, efficiency, brake_mps2, backend = task
     default = VlmCaseConfig()
-    config = replace(default, controller=replace(default.controller, name=controller))
-    scenario = make_scenario(town, condition, speed_kph, config.mapping)
+    config = replace(
+        default,
+        controller=replace(default.controller, name=controller),
+        context=replace(default.context, backend=backend),
+    )
+    scenario = make_scenario(town, condition, speed_kph, config.road)
     assert scenario.lead is not None
     lead = replace(scenario.lead, friction_efficiency=efficiency, brake_mps2=brake_mps2)
     scenario = replace(scenario, lead=lead)
@@ -133,9 +139,24 @@ def main() -> None:
     parser.add_argument(
         "--lead-brake-mps2", type=float, default=6.0, help="the lead's commanded hard brake"
     )
+    parser.add_argument(
+        "--context",
+        default="oracle",
+        choices=sorted(BACKENDS),
+        help="the context backend (default oracle: the physics with perfect perception)",
+    )
     args = parser.parse_args()
     tasks = [
-        (controller, town, condition, speed, seed, args.lead_efficiency, args.lead_brake_mps2)
+        (
+            controller,
+            town,
+            condition,
+            speed,
+            seed,
+            args.lead_efficiency,
+            args.lead_brake_mps2,
+            args.context,
+        )
         for controller in args.controllers
         for condition in CONDITIONS
         for town, speeds in TOWN_SPEEDS_KPH.items()

@@ -24,6 +24,7 @@ LAYERS: dict[str, int] = {
     "loop": 4,
     "dataset": 4,
     "experiments": 5,
+    "perception": 5,
     "analysis": 6,
     "cli": 8,
     "__main__": 9,

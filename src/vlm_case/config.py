@@ -1,10 +1,10 @@
 """The configuration tree of a vlm-case run, loaded from YAML and validated on load.
 
-One frozen dataclass per part of a run: the mapping Phi, the envelope, the vehicle, the closed
-loop and the controller. A YAML file overrides any subset of the defaults; an unknown key, a
-duplicate key or a bad value anywhere is an error naming it. The tree is what a run is
-composed from (:func:`vlm_case.loop.compose.compose_run`) and what it saves as its
-``config.yaml``, so reloading that file reproduces the run.
+One frozen dataclass per part of a run: the mapping Phi, the envelope, the vehicle, the road,
+the closed loop, the context pipeline and the controller. A YAML file overrides any subset
+of the defaults; an unknown key, a duplicate key or a bad value anywhere is an error naming
+it. The tree is what a run is composed from (:func:`vlm_case.loop.compose.compose_run`) and
+what it saves as its ``config.yaml``, so reloading that file reproduces the run.
 
 The vehicle is defined once: the envelope's wheelbase, length and width, the MPC's and
 VLM-MPC's actuator lag and the trackers' wheelbase are derived from the ``vehicle`` section
@@ -24,12 +24,14 @@ from typing import Any
 import yaml
 
 from vlm_case.context.mapping import MappingConfig
+from vlm_case.context.settings import ContextConfig
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.pure_pursuit import PurePursuitParameters
 from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.loop.controllers import ControllerConfig
 from vlm_case.loop.settings import LoopConfig
+from vlm_case.sim.surfaces import RoadConfig
 from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, to_plain
 
@@ -57,17 +59,21 @@ class VlmCaseConfig:
     """Every parameter of a vlm-case run.
 
     Attributes:
-        mapping: the context-to-parameter tables of Phi (SPEC §2).
+        mapping: the context-to-parameter tables of Phi (SPEC §2): what the controller assumes.
         envelope: the safety-envelope parameters (SPEC §3); its vehicle geometry is derived.
         vehicle: the ego plant (SPEC §5), the one definition of the vehicle.
+        road: the world's true friction per surface (the physics, apart from Phi).
         loop: the closed-loop settings (SPEC §5).
+        context: where the context comes from and how it reaches the controller (SPEC §7).
         controller: which controller drives and every controller's settings (SPEC §4).
     """
 
     mapping: MappingConfig = field(default_factory=MappingConfig)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    road: RoadConfig = field(default_factory=RoadConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    context: ContextConfig = field(default_factory=ContextConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:

@@ -543,3 +543,41 @@ def test_a_route_file_that_is_not_text_exits_2_naming_it(
     )
     assert code == 2
     assert f"{path}: not a UTF-8 text file" in err
+
+
+def test_run_takes_the_context_backend_and_the_safeguard_from_the_command_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    noisy = tmp_path / "noisy.yaml"  # a VLM that reads the surface right half the time
+    noisy.write_text("context:\n  surrogate:\n    road_surface_accuracy: 0.5\n")
+    argv = "run --town town03 --scenario C2 --speed-kph 40 --controller case-mpc --seed 3"
+    runs = {}
+    for guard in ("on", "off"):
+        out = tmp_path / guard
+        command = ["--config", str(noisy), *shlex.split(argv), "--out", str(out)]
+        code, text, err = _run(capsys, [*command, "--context", "surrogate", "--safeguard", guard])
+        assert code == 0, err
+        assert f"context surrogate (safeguard {guard})" in text
+        runs[guard] = _stored(out)
+    summary, config, log = runs["off"]
+    assert (summary["context_backend"], summary["safeguard"]) == ("surrogate", False)
+    assert config["context"]["backend"] == "surrogate"
+    assert config["context"]["safeguard"]["enabled"] is False
+    assert config["context"]["surrogate"]["road_surface_accuracy"] == 0.5
+    held = [event for event in runs["on"][2]["context_event"] if "held" in event]
+    assert held  # the safeguard held back wrong relaxing answers...
+    assert not any("held" in event for event in log["context_event"])  # ...raw, none
+    # The stored configuration brings the same choices back.
+    again = tmp_path / "again"
+    code, _, err = _run(
+        capsys,
+        [
+            "--config",
+            str(tmp_path / "off" / "config.yaml"),
+            *shlex.split(argv),
+            "--out",
+            str(again),
+        ],
+    )
+    assert code == 0, err
+    np.testing.assert_array_equal(_stored(again)[2]["mu_used"], log["mu_used"])

@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from vlm_case.context.conditions import get_condition
 from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.context.runner import ContextInForce, ContextStatus
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.controller import MpcController
@@ -17,6 +19,7 @@ from vlm_case.control.mpc.layout import NX
 from vlm_case.control.mpc.variants import VARIANTS, make_mpc
 
 PREVIEW = np.arange(0.0, 151.0, 5.0)
+CLEAR_DAY = ContextInForce(get_condition("N1").context, 0.0, ContextStatus.CURRENT)
 
 
 def _observation(**changes: object) -> Observation:
@@ -38,6 +41,7 @@ def _observation(**changes: object) -> Observation:
         "lead_valid": False,
         "gap_m": math.inf,
         "lead_speed_mps": 0.0,
+        "context": CLEAR_DAY,
     }
     values.update(changes)
     return Observation(**values)  # type: ignore[arg-type]
@@ -239,15 +243,12 @@ def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
 
 
 def test_vlm_mpc_reads_the_context_and_keeps_a_long_headway() -> None:
-    from vlm_case.context.conditions import get_condition
-    from vlm_case.control.base import ContextAware
     from vlm_case.control.vlm_mpc.controller import VlmMpcController
     from vlm_case.sim.route import load_route
 
     controller = VlmMpcController(load_route("town04"))
-    assert isinstance(controller, ContextAware)
-    controller.set_context(get_condition("L2").context)  # fog: a longer headway
-    observation = _observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0)
+    fog = ContextInForce(get_condition("L2").context, 0.5, ContextStatus.CURRENT)
+    observation = _observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0, context=fog)
     output = controller.act(observation, DRY)
     assert output.accel_mps2 < 0.0  # 40 m at 20 m/s is well inside its 2.8 s headway
     assert output.accel_mps2 >= controller.config.accel_min_mps2

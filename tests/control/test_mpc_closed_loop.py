@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.settings import ContextConfig
 from vlm_case.control.mpc.variants import make_mpc
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
 from vlm_case.loop.compose import run_episode
@@ -31,6 +32,10 @@ NOISELESS = LoopConfig(
 )
 
 
+# The controllers on the simulator's truth: perception is tested elsewhere.
+ORACLE = ContextConfig(backend="oracle")
+
+
 def _run(
     controller: str, condition: str, speed_kph: float, loop: LoopConfig | None = None
 ) -> EpisodeResult:
@@ -38,6 +43,7 @@ def _run(
     config = VlmCaseConfig(
         loop=loop if loop is not None else LoopConfig(),
         controller=ControllerConfig(name=controller),
+        context=ORACLE,
     )
     return run_episode(scenario, config=config, route=TOWN04)
 
@@ -158,7 +164,9 @@ def test_the_log_shows_the_theta_each_variant_planned_with() -> None:
     }
     for controller, (mu, o_f) in expected.items():
         config = VlmCaseConfig(
-            loop=LoopConfig(timeout_factor=0.1), controller=ControllerConfig(name=controller)
+            loop=LoopConfig(timeout_factor=0.1),
+            controller=ControllerConfig(name=controller),
+            context=ORACLE,
         )
         log = run_episode(make_scenario("town03", "C2", 40.0), config=config).log
         assert np.all(log["mu_used"] == mu), controller

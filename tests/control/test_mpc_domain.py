@@ -17,7 +17,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vlm_case.context.conditions import get_condition
 from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.context.runner import ContextInForce, ContextStatus
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.domain import DOMAIN
 from vlm_case.control.mpc.variants import make_mpc
@@ -47,6 +49,7 @@ def random_observation(rng: np.random.Generator) -> Observation:
         lead_valid=bool(rng.integers(2)),
         gap_m=10 ** rng.uniform(-1, 3),
         lead_speed_mps=60.0 * 10 ** rng.uniform(-4, 0),
+        context=ContextInForce(get_condition("N1").context, 0.0, ContextStatus.CURRENT),
     )
 
 

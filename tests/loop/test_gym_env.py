@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 import vlm_case.loop.gym_env  # noqa: F401  (registers vlm_case/LaneFollow-v0)
+from vlm_case.config import VlmCaseConfig
+from vlm_case.context.mapping import MappingConfig, friction_coeff, observability
+from vlm_case.context.safeguard import most_conservative_context
 
 # The checker's style advice (normalised action space, finite observation bounds) is not a
 # failure: the environment keeps physical units on purpose.
@@ -37,3 +42,22 @@ def test_full_brake_on_the_run_up_ends_without_failure_penalty_only_at_timeout()
     assert info["outcome"] == "lane_departure"
     assert float(reward) < -50.0
     assert steps < 400
+
+
+def test_the_agent_sees_the_context_the_runner_hands_the_cli() -> None:
+    default = VlmCaseConfig()
+    config = replace(default, context=replace(default.context, backend="surrogate"))
+    env = gym.make(
+        "vlm_case/LaneFollow-v0", town="town03", scenario="N1", speed_kph=40.0, config=config
+    )
+    observation, _ = env.reset(seed=0)
+    mu, o_f = observation[8], observation[9]
+    start = most_conservative_context(MappingConfig())  # no answer yet
+    mapping = MappingConfig()
+    assert (mu, o_f) == pytest.approx(
+        (friction_coeff(start, mapping), observability(start, mapping))
+    )
+    for _ in range(40):  # 2 s: the surrogate's first answer (due ~1.24 s) is in force
+        observation, *_ = env.step(np.array([0.0, 0.0]))
+    assert observation[8] == pytest.approx(0.8)
+    env.close()

@@ -24,6 +24,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     render.add_argument("--size", type=image_size, default=(1280, 720), metavar="WxH")
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    render.add_argument(
+        "--route-span",
+        type=route_span,
+        default=(0.0, 1.0),
+        metavar="START:END",
+        help="take frames from this share of each route only, e.g. 0.7:1 (default 0:1)",
+    )
     render.add_argument("--out", type=Path, required=True, metavar="DIR")
     render.add_argument("--quiet", action="store_true", help="no progress line")
     add_json_flag(render)
@@ -32,6 +39,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     check.add_argument("directory", type=Path, metavar="DIR")
     add_json_flag(check)
     check.set_defaults(handler=check_command)
+
+
+def route_span(text: str) -> tuple[float, float]:
+    """argparse type: ``START:END`` shares of a route."""
+    try:
+        start, end = (float(part) for part in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected START:END, e.g. 0.7:1") from None
+    return start, end
 
 
 def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
@@ -48,6 +64,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
         args.seed,
         args.workers,
         progress=None if args.quiet else sys.stderr,
+        route_span=args.route_span,
     )
     counts = ", ".join(f"{name} {count}" for name, count in summary.split_counts.items())
     return CommandResult(

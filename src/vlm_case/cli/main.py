@@ -15,6 +15,7 @@ from pathlib import Path
 from vlm_case import __version__
 from vlm_case.cli import (
     bench_cmd,
+    classifier_cmd,
     context_cmd,
     dataset_cmd,
     demo,
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     route_cmd.register(subparsers)
     render_cmd.register(subparsers)
     dataset_cmd.register(subparsers)
+    classifier_cmd.register(subparsers)
     bench_cmd.register(subparsers)
     config_parser = subparsers.add_parser("config", help="print the resolved configuration")
     add_json_flag(config_parser)

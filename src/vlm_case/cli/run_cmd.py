@@ -8,6 +8,7 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.backends import BACKENDS
 from vlm_case.context.conditions import CONDITIONS
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.loop.controllers import CONTROLLERS, MPC_CONTROLLERS, SOLVERS
@@ -37,6 +38,24 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=None,
         choices=SOLVERS,
         help="the MPC's solver (default: the configuration's controller.mpc.solver, fatrop)",
+    )
+    run.add_argument(
+        "--context",
+        default=None,
+        choices=sorted(BACKENDS),
+        help="the context backend (default: the configuration's context.backend, classifier)",
+    )
+    run.add_argument(
+        "--safeguard",
+        default=None,
+        choices=("on", "off"),
+        help="the safeguard on the answers (default: the configuration's, on)",
+    )
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        default=None,
+        help="run on the wall clock, the loop paced in real time (as on a vehicle)",
     )
     run.add_argument("--seed", type=int, default=0)
     run.add_argument(
@@ -77,22 +96,28 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     plot.set_defaults(handler=plot_command)
 
 
-def with_choices(
-    config: VlmCaseConfig, controller: str | None, solver: str | None
-) -> VlmCaseConfig:
-    """``config`` with the command line's controller and solver (each None: keep the file's).
+def with_choices(config: VlmCaseConfig, args: argparse.Namespace) -> VlmCaseConfig:
+    """``config`` with the command line's choices (each one left unset keeps the file's).
 
     Raises:
         InvalidInputError: a solver is asked of a controller that has none.
     """
     section = config.controller
-    if controller is not None:
-        section = replace(section, name=controller)
-    if solver is not None:
+    if args.controller is not None:
+        section = replace(section, name=args.controller)
+    if args.solver is not None:
         if section.name not in MPC_CONTROLLERS:
             raise InvalidInputError(f"--solver: {section.name} has no solver to choose")
-        section = replace(section, mpc=replace(section.mpc, solver=SolverKind(solver)))
-    return replace(config, controller=section)
+        section = replace(section, mpc=replace(section.mpc, solver=SolverKind(args.solver)))
+    context = config.context
+    if args.context is not None:
+        context = replace(context, backend=args.context)
+    if args.safeguard is not None:
+        guard = replace(context.safeguard, enabled=args.safeguard == "on")
+        context = replace(context, safeguard=guard)
+    if args.realtime:
+        context = replace(context, realtime=True)
+    return replace(config, controller=section, context=context)
 
 
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
@@ -100,8 +125,8 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     from vlm_case.loop.compose import compose_run  # loads the simulator
     from vlm_case.loop.storage import run_directory, write_run_files
 
-    resolved = with_choices(config, args.controller, args.solver)
-    scenario = make_scenario(args.town, args.scenario, args.speed_kph, resolved.mapping)
+    resolved = with_choices(config, args)
+    scenario = make_scenario(args.town, args.scenario, args.speed_kph, resolved.road)
     route = load_route(scenario.town) if args.route_csv is None else load_route_csv(args.route_csv)
     video = None
     with run_directory(args.out, overwrite=args.overwrite) as staging:
@@ -119,8 +144,12 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
             write_video(route, result.log, summary, written, resolved.envelope, seed=args.seed)
     metrics = result.metrics
     solver = f", {result.solver}" if result.solver else ""
+    context = resolved.context
+    guard = "safeguard on" if context.safeguard.enabled else "safeguard off"
     text = (
-        f"{summary['scenario_id']} with {summary['controller']}{solver} (seed {args.seed}): "
+        f"{summary['scenario_id']} with {summary['controller']}{solver}, context "
+        f"{context.backend} ({guard}{', real time' if context.realtime else ''}), "
+        f"seed {args.seed}: "
         f"{summary['outcome']} - {result.reason}\n"
         f"  distance {metrics.distance_m:.0f} m in {metrics.duration_s:.1f} s, mean speed "
         f"{3.6 * metrics.mean_speed_mps:.1f} km/h, min clearance {metrics.min_clearance_m:.3f} m\n"

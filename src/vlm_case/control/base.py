@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.context.labels import SceneContext
 from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.context.runner import ContextInForce
 from vlm_case.envelope.envelope import LaneState
 
 FloatArray = NDArray[np.float64]
@@ -37,6 +37,8 @@ class Observation:
         lead_valid: whether a lead is perceived.
         gap_m: bumper-to-bumper gap to the lead (inf without one).
         lead_speed_mps: lead speed (0 without one).
+        context: the scene context in force, its age and status (what the perception
+            pipeline hands the controller; theta is its image under Phi).
     """
 
     time_s: float
@@ -56,6 +58,7 @@ class Observation:
     lead_valid: bool
     gap_m: float
     lead_speed_mps: float
+    context: ContextInForce
 
 
 def lane_state(observation: Observation, curvature_ahead_1pm: float) -> LaneState:
@@ -117,11 +120,3 @@ class Controller(Protocol):
 
     def act(self, observation: Observation, theta: EnvelopeParameters) -> ControlOutput:
         """Decide the action for one control period."""
-
-
-@runtime_checkable
-class ContextAware(Protocol):
-    """A controller that reads the scene context itself (VLM-MPC does), not only theta."""
-
-    def set_context(self, context: SceneContext) -> None:
-        """Take the context now in force."""

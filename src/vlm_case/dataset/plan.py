@@ -21,6 +21,7 @@ from vlm_case.dataset.grid import Split, assign_splits
 from vlm_case.sim.camera.appearance import sample_conditions
 from vlm_case.sim.camera.weather import CarlaConditions
 from vlm_case.sim.route import Route, load_route
+from vlm_case.validation import InvalidInputError
 
 TOWNS = ("town03", "town04")
 
@@ -52,8 +53,23 @@ def town_route(town: str) -> Route:
     return load_route(town)
 
 
-def plan_dataset(n_frames: int, seed: int) -> list[FramePlan]:
-    """Every frame of an ``n_frames`` dataset for ``seed`` (see module docstring)."""
+def plan_dataset(
+    n_frames: int, seed: int, route_span: tuple[float, float] = (0.0, 1.0)
+) -> list[FramePlan]:
+    """Every frame of an ``n_frames`` dataset for ``seed`` (see module docstring).
+
+    Args:
+        n_frames: how many frames.
+        seed: draws everything.
+        route_span: the share of each route the frames are taken from (``(0.7, 1.0)``: its
+            last 30 %), so that a model can be tested on stretches it never saw.
+
+    Raises:
+        InvalidInputError: a span outside [0, 1] or empty.
+    """
+    low, high = route_span
+    if not 0.0 <= low < high <= 1.0:
+        raise InvalidInputError(f"route_span: expected 0 <= start < end <= 1, got {route_span}")
     allocation = assign_splits(n_frames)
     order = np.random.default_rng([seed, 0x5EED]).permutation(len(allocation))
     frames = []
@@ -62,7 +78,12 @@ def plan_dataset(n_frames: int, seed: int) -> list[FramePlan]:
         rng = np.random.default_rng([seed, index])
         town = TOWNS[int(rng.integers(len(TOWNS)))]
         route = town_route(town)
-        s_m = float(rng.uniform(route.route_start_s_m, route.route_end_s_m))
+        s_m = float(
+            rng.uniform(
+                route.route_start_s_m + low * route.length_m,
+                route.route_start_s_m + high * route.length_m,
+            )
+        )
         offset = float(np.clip(rng.normal(0.0, 0.25), -0.8, 0.8))
         heading = float(rng.normal(0.0, 0.02))
         gap = float(rng.uniform(6.0, 80.0)) if rng.random() < 0.5 else None

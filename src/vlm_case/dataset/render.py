@@ -179,8 +179,8 @@ def _check_folder(directory: Path, manifest: dict[str, Any]) -> None:
                 "dataset; choose an empty or new --out"
             )
         return
-    for key in ("format", "frames", "seed", "size"):
-        if existing.get(key) != manifest[key]:
+    for key in ("format", "frames", "seed", "size", "route_span"):
+        if existing.get(key, [0.0, 1.0] if key == "route_span" else None) != manifest[key]:
             raise InvalidInputError(
                 f"{directory} holds a dataset with {key} = {existing.get(key)!r}, not "
                 f"{manifest[key]!r}: choose another --out or the same settings to resume"
@@ -209,20 +209,27 @@ def render_dataset(
     seed: int = 0,
     workers: int | None = None,
     progress: IO[str] | None = sys.stderr,
+    route_span: tuple[float, float] = (0.0, 1.0),
 ) -> DatasetSummary:
-    """Render (or finish rendering) a dataset into ``directory`` (see module docstring)."""
+    """Render (or finish rendering) a dataset into ``directory`` (see module docstring).
+
+    Args:
+        route_span: the share of each route the frames come from (see
+            :func:`~vlm_case.dataset.plan.plan_dataset`).
+    """
     width, height = size
     workers = workers if workers is not None else max(os.cpu_count() or 1, 1)
     if workers < 1:
         raise InvalidInputError(f"workers: must be >= 1, got {workers}")
     directory = Path(directory)
-    frames = plan_dataset(n_frames, seed)
+    frames = plan_dataset(n_frames, seed, route_span)
     manifest = {
         "format": FORMAT,
         "version": 1,
         "frames": n_frames,
         "seed": seed,
         "size": [width, height],
+        "route_span": list(route_span),
     }
     _check_folder(directory, manifest)
     # A worker that cannot make an OpenGL context only breaks the pool; ask here first, so a

@@ -88,7 +88,7 @@ def record_episode(
 ) -> list[tuple[Observation, EnvelopeParameters]]:
     """The observations of one closed-loop CASE-MPC (fatrop) run."""
     recording = _with_solver(config, SolverKind.FATROP)
-    scenario = make_scenario(town, condition, speed_kph, recording.mapping)
+    scenario = make_scenario(town, condition, speed_kph, recording.road)
     inner = build_controller(recording, _NO_ROUTE)
     assert isinstance(inner, MpcController)
     recorder = _Recorder(inner)

@@ -1,12 +1,13 @@
 """The world of one run, stepped one control period at a time (plant 1 kHz, control 20 Hz).
 
 The simulator clock drives everything, so a run is the same for a seed on any machine. Each
-control period the loop reads the context source (refreshed every ``context_period_s``),
-maps it to theta, builds the observation (with the seed's sensor noise), and, given the
-controller's action, checks it, records the step, applies the termination rules and advances
-the plant and the lead:
+control period the loop captures a camera frame for the context runner when one is due
+(every ``context.period_s``; the backend reads it off the control step), takes the context
+in force and maps it to theta, builds the observation (with the seed's sensor noise), and,
+given the controller's action, checks it, records the step, applies the termination rules
+and advances the plant and the lead:
 
-    observation, theta = loop.observe()          # context -> theta, pose, lead, preview
+    observation, theta = loop.observe()          # pose, frame -> runner -> context -> theta
     output = controller.act(observation, theta)
     outcome = loop.apply(output)                 # record, classify, plant.advance(...)
 """
@@ -17,14 +18,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.labels import SceneContext
-from vlm_case.context.mapping import EnvelopeParameters, most_conservative_parameters, to_parameters
-from vlm_case.context.sources import ContextSource, OracleContextSource
+from vlm_case.context.backends import ContextBackend, make_backend
+from vlm_case.context.mapping import EnvelopeParameters, to_parameters
+from vlm_case.context.runner import ContextInForce, ContextRunner, ContextStatus
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
+from vlm_case.loop.camera_feed import CameraFeed
 from vlm_case.loop.log_schema import LogRecorder
 from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
 from vlm_case.loop.outcome import (
@@ -85,16 +88,20 @@ class ClosedLoop:
         *,
         seed: int = 0,
         config: VlmCaseConfig | None = None,
-        context_source: ContextSource | None = None,
+        backend: ContextBackend | None = None,
         route: Route | None = None,
     ) -> None:
         self.scenario = scenario
         self.seed = seed
         self.config = config if config is not None else VlmCaseConfig()
-        self.source = (
-            context_source if context_source is not None else OracleContextSource(scenario.context)
-        )
         self.route = route if route is not None else load_route(scenario.town)
+        # The perception pipeline: backend, asynchronous runner, camera when it needs one.
+        chosen = backend if backend is not None else make_backend(self.config.context, seed)
+        size = chosen.image_size
+        self._camera = (
+            CameraFeed(scenario, self.route, size, seed, chosen.name) if size is not None else None
+        )
+        self.runner = ContextRunner(chosen, self.config.context, self.config.mapping, seed)
         settings, vehicle = self.config.loop, self.config.vehicle
         self._rng = np.random.default_rng(seed)
         # 1. Both vehicles at rest on the run-up; the lead starts ahead by the start gap.
@@ -129,9 +136,10 @@ class ClosedLoop:
         nominal_time = (self.route.route_end_s_m - start_s) / scenario.target_speed_mps
         self.max_time_s = settings.timeout_factor * nominal_time + 30.0
         self._preview = np.arange(0.0, settings.preview_horizon_m + 1e-9, settings.preview_step_m)
-        self.theta = most_conservative_parameters(self.config.mapping)
-        self.context: SceneContext | None = None
-        self._next_context_s = 0.0
+        self.in_force = ContextInForce(
+            self.runner.safeguard.context, math.inf, ContextStatus.WAITING
+        )
+        self.theta = to_parameters(self.in_force.context, self.config.mapping)
         self._recorder = LogRecorder()
         self.time_s = 0.0
         self.s_m = start_s
@@ -151,17 +159,16 @@ class ClosedLoop:
     def observe(self) -> tuple[Observation, EnvelopeParameters]:
         """The observation (with sensor noise) and the theta in force at this step."""
         settings, rng = self.config.loop, self._rng
-        # 2. Context on the simulator clock (the oracle answers at once; others may not).
-        if self.time_s >= self._next_context_s - 1e-9:
-            context = self.source.context_at(self.time_s)
-            if context is not None:
-                self.theta = to_parameters(context, self.config.mapping)
-                self.context = context
-            self._next_context_s += settings.context_period_s
-        # 3. Lane-frame pose, lead, preview.
+        # 2. Lane-frame pose.
         state = self.plant.state
         self._pose = self.route.project(state.x_m, state.y_m, state.yaw_rad, s_hint_m=self.s_m)
         self.s_m = self._pose.s_m
+        # 3. The context: capture a frame when one is due (the backend reads it off this
+        #    step), take the answer that is due, and map the context in force to theta.
+        if self.runner.capture_due(self.time_s):
+            self.runner.submit(self.time_s, self._frame(), self.scenario.truth_at(self.s_m))
+        self.in_force = self.runner.update(self.time_s)
+        self.theta = to_parameters(self.in_force.context, self.config.mapping)
         gap = self.gap_m
         noisy_gap = max(0.0, gap + float(rng.normal(0, settings.gap_noise_m)))
         observation = Observation(
@@ -184,8 +191,23 @@ class ClosedLoop:
             lead_valid=self.lead is not None,
             gap_m=noisy_gap if self.lead is not None else math.inf,
             lead_speed_mps=0.0 if self.lead is None else self.lead.speed_mps,
+            context=self.in_force,
         )
         return observation, self.theta
+
+    def _frame(self) -> NDArray[np.uint8] | None:
+        """The front camera now, if the backend reads images."""
+        if self._camera is None:
+            return None
+        pose = self._pose
+        lead = None if self.lead is None else self.lead.s_m
+        return self._camera.frame(pose.s_m, pose.lateral_offset_m, pose.heading_error_rad, lead)
+
+    def close(self) -> None:
+        """Release the context worker and the camera."""
+        self.runner.close()
+        if self._camera is not None:
+            self._camera.close()
 
     @property
     def done(self) -> bool:
@@ -268,6 +290,9 @@ class ClosedLoop:
         lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
         demand = float(friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope))
         used = output.diagnostics.theta_used
+        events = "; ".join(
+            f"frame {e.frame_id} {e.kind}: {e.detail}" for e in self.runner.drain_events()
+        )
         lead_x, lead_y = math.nan, math.nan
         if self.lead is not None:
             lead_x, lead_y = (float(v) for v in self.route.position_at(self.lead.s_m))
@@ -284,6 +309,10 @@ class ClosedLoop:
             relative_speed_mps=-closing,
             ttc_s=float(time_to_collision_s(np.asarray(gap), np.asarray(closing))),
             mu_true=mu_true,
+            context_event=events,
+            context_in_force="/".join(self.in_force.context.to_json_dict().values()),
+            context_age_s=self.in_force.age_s,
+            context_status=str(self.in_force.status),
             mu_context=self.theta.friction_coeff,
             o_f_context=self.theta.observability,
             mu_used=math.nan if used is None else used.friction_coeff,
@@ -341,7 +370,7 @@ class ClosedLoop:
             scenario=self.scenario,
             config=self.config,
             controller=controller_name,
-            context_source=self.source.name,
+            context_backend=self.runner.backend.name,
             seed=self.seed,
             outcome=self.outcome,
             paper_outcome=self.paper_outcome if self.paper_outcome is not None else self.outcome,

@@ -10,12 +10,12 @@ controller and its solver) is what every part of the run uses, and what the run 
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.labels import SceneContext
-from vlm_case.context.sources import ContextSource
-from vlm_case.control.base import ContextAware, Controller
+from vlm_case.context.backends import ContextBackend
+from vlm_case.control.base import Controller
 from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.controllers import build_controller
 from vlm_case.loop.result import EpisodeResult
@@ -34,19 +34,23 @@ class ComposedRun:
     def drive(self) -> EpisodeResult:
         """Step the loop with the controller until it is done; the finished run's result.
 
-        A controller that reads the scene context itself (VLM-MPC) is told each new context
-        as the loop receives it.
+        With ``context.realtime`` the steps are paced on the wall clock (one control period
+        each), as on a vehicle; otherwise they run as fast as they compute.
         """
         loop, controller = self.loop, self.controller
         controller.reset()
-        reader = controller if isinstance(controller, ContextAware) else None
-        told: SceneContext | None = None
-        while not loop.done:
-            observation, theta = loop.observe()
-            if reader is not None and loop.context is not None and loop.context != told:
-                told = loop.context
-                reader.set_context(told)
-            loop.apply(controller.act(observation, theta))
+        period = loop.config.loop.control_period_s
+        realtime = loop.config.context.realtime
+        next_step = time.monotonic()
+        try:
+            while not loop.done:
+                observation, theta = loop.observe()
+                loop.apply(controller.act(observation, theta))
+                if realtime:
+                    next_step += period
+                    time.sleep(max(0.0, next_step - time.monotonic()))
+        finally:
+            loop.close()
         return loop.result(controller.name)
 
 
@@ -74,7 +78,7 @@ def compose_loop(
     *,
     seed: int = 0,
     route: Route | None = None,
-    context_source: ContextSource | None = None,
+    backend: ContextBackend | None = None,
 ) -> ClosedLoop:
     """The world of one run without a controller (an agent acts, as in the Gymnasium env).
 
@@ -83,13 +87,11 @@ def compose_loop(
         scenario: town, condition, speeds and lead.
         seed: seeds the initial jitter and the sensor noise.
         route: the course (the scenario's town by default).
-        context_source: where the context comes from (the oracle of the scenario by default).
+        backend: a context backend of your own instead of the one ``config.context`` names.
     """
     check_speeds(scenario, config)
     course = route if route is not None else load_route(scenario.town)
-    return ClosedLoop(
-        scenario, seed=seed, config=config, context_source=context_source, route=course
-    )
+    return ClosedLoop(scenario, seed=seed, config=config, backend=backend, route=course)
 
 
 def compose_run(
@@ -98,7 +100,7 @@ def compose_run(
     *,
     seed: int = 0,
     route: Route | None = None,
-    context_source: ContextSource | None = None,
+    backend: ContextBackend | None = None,
     controller: Controller | None = None,
 ) -> ComposedRun:
     """A run of ``scenario`` as ``config`` describes it (see :func:`compose_loop`).
@@ -107,7 +109,7 @@ def compose_run(
         controller: a controller of your own instead of the one ``config.controller`` names
             (it then drives with whatever it was built with; the loop still uses ``config``).
     """
-    loop = compose_loop(config, scenario, seed=seed, route=route, context_source=context_source)
+    loop = compose_loop(config, scenario, seed=seed, route=route, backend=backend)
     driver = controller if controller is not None else build_controller(config, loop.route)
     return ComposedRun(loop, driver)
 
@@ -119,7 +121,7 @@ def run_episode(
     config: VlmCaseConfig | None = None,
     seed: int = 0,
     route: Route | None = None,
-    context_source: ContextSource | None = None,
+    backend: ContextBackend | None = None,
 ) -> EpisodeResult:
     """Compose and drive one run (the defaults of SPEC where ``config`` is omitted)."""
     resolved = config if config is not None else VlmCaseConfig()
@@ -128,6 +130,6 @@ def run_episode(
         scenario,
         seed=seed,
         route=route,
-        context_source=context_source,
+        backend=backend,
         controller=controller,
     ).drive()

@@ -11,8 +11,10 @@ control period (50 ms) and receives the lane-frame observation as a float32 vect
      mu, o_f, target speed, curvature preview at 0, 5, ..., 300 m]
 
 The reward is progress along the route in units of the target speed, minus a small lane-
-keeping penalty; a run that ends in any failure outcome costs 100. ``info`` carries the
-outcome and, at the end, the run's metrics. Requires the ``gym`` extra (gymnasium).
+keeping penalty; a run that ends in any failure outcome costs 100. ``mu`` and ``o_f`` are
+those of the context in force, from the configured context backend through the same runner
+and safeguard as ``vlm-case run``. ``info`` carries the outcome and, at the end, the run's
+metrics. Requires the ``gym`` extra (gymnasium).
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         config: VlmCaseConfig | None = None,
     ) -> None:
         self._config = config if config is not None else VlmCaseConfig()
-        self._scenario = make_scenario(town, scenario, speed_kph, self._config.mapping)
+        self._scenario = make_scenario(town, scenario, speed_kph, self._config.road)
         self._route: Route = load_route(self._scenario.town)
         vehicle = self._config.vehicle
         self.action_space = spaces.Box(
@@ -99,6 +101,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         del options
         run_seed = int(self.np_random.integers(0, 2**31 - 1))
+        self.close()
         self._loop = compose_loop(self._config, self._scenario, seed=run_seed, route=self._route)
         self._last_s_m = self._loop.s_m
         return self._vector(), {"scenario_id": self._scenario.scenario_id, "run_seed": run_seed}
@@ -132,6 +135,12 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
             outcome is Outcome.TIMEOUT,
             info,
         )
+
+    def close(self) -> None:
+        """Release the current run (its context worker and camera)."""
+        if self._loop is not None:
+            self._loop.close()
+            self._loop = None
 
 
 def register_envs() -> None:

@@ -20,7 +20,7 @@ class EpisodeResult:
         scenario: what was driven.
         config: the resolved configuration every part of the run used.
         controller: the controller's name.
-        context_source: the context source's name.
+        context_backend: the context backend's name.
         seed: the run's seed.
         outcome: the one outcome label (SPEC §5).
         paper_outcome: the outcome as the paper counts it (a failure's mode at the point the
@@ -37,7 +37,7 @@ class EpisodeResult:
     scenario: Scenario
     config: VlmCaseConfig
     controller: str
-    context_source: str
+    context_backend: str
     seed: int
     outcome: Outcome
     paper_outcome: Outcome
@@ -67,7 +67,9 @@ class EpisodeResult:
             "lead_speed_mps": None if self.scenario.lead is None else self.scenario.lead.speed_mps,
             "controller": self.controller,
             "solver": self.solver,
-            "context_source": self.context_source,
+            "context_backend": self.context_backend,
+            "safeguard": self.config.context.safeguard.enabled,
+            "realtime": self.config.context.realtime,
             "seed": self.seed,
             "outcome": str(self.outcome),
             "paper_outcome": str(self.paper_outcome),

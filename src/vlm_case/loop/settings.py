@@ -14,7 +14,6 @@ class LoopConfig:
     Attributes:
         control_period_s: controller period (20 Hz).
         plant_dt_s: RK4 step of the plant (1 kHz).
-        context_period_s: how often the context is refreshed.
         start_s_m: where the ego starts on the run-up (at rest, lane centre).
         start_gap_m: initial bumper-to-bumper spacing to the lead.
         preview_horizon_m: how far ahead the observation previews the lane curvature (300 m:
@@ -33,7 +32,6 @@ class LoopConfig:
 
     control_period_s: float = 0.05
     plant_dt_s: float = 0.001
-    context_period_s: float = 2.0
     start_s_m: float = 10.0
     start_gap_m: float = 30.0
     preview_horizon_m: float = 300.0
@@ -51,7 +49,6 @@ class LoopConfig:
         for name in (
             "control_period_s",
             "plant_dt_s",
-            "context_period_s",
             "preview_horizon_m",
             "preview_step_m",
             "timeout_factor",

@@ -1,21 +1,22 @@
 """The paper's scenarios: a town, a condition and a swept speed (SPEC §6).
 
 No-lead N1-N3 sweep the ego's target speed; constant-lead L1-L5 and lead-braking C1-C3 sweep
-the lead's speed while the ego targets 60 km/h on Town03 and 90 km/h on Town04. Road
-friction is the condition's surface through the friction table (the physical truth the VLM
-should recover), uniform along the course unless a profile is given.
+the lead's speed while the ego targets 60 km/h on Town03 and 90 km/h on Town04. The road's
+surface is the condition's, uniform along the course unless a profile is given; its friction
+is the world's (:class:`vlm_case.sim.surfaces.RoadConfig`), not the perception mapping's.
 """
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from vlm_case.context.conditions import get_condition
 from vlm_case.context.labels import SceneContext
-from vlm_case.context.mapping import MappingConfig
+from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions
 from vlm_case.sim.friction import FrictionProfile
 from vlm_case.sim.lead import LeadBrakeModel, LeadParameters, LeadProfile
+from vlm_case.sim.surfaces import RoadConfig, SurfaceFriction, SurfaceProfile
 from vlm_case.validation import InvalidInputError, require_positive
 
 KPH = 1.0 / 3.6
@@ -52,11 +53,14 @@ class Scenario:
     Attributes:
         town: ``"town03"`` or ``"town04"``.
         condition_id: N1-N3, L1-L5 or C1-C3.
-        context: the condition's true scene context.
+        context: the condition's true scene context (its surface: where the course starts).
         group: the experiment group.
         target_speed_mps: the ego's target speed.
         lead: the lead's profile, or None without a lead.
-        friction: road friction along the course.
+        surfaces: the road's surface along the course (the context's surface everywhere
+            unless given).
+        road_friction: the true friction of each surface (the world's, not Phi's).
+        conditions: the CARLA-style weather and lights the camera renders.
     """
 
     town: str
@@ -65,10 +69,35 @@ class Scenario:
     group: ScenarioGroup
     target_speed_mps: float
     lead: LeadParameters | None
-    friction: FrictionProfile = field(default_factory=lambda: FrictionProfile.uniform(0.8))
+    surfaces: SurfaceProfile | None = None
+    road_friction: SurfaceFriction = field(default_factory=SurfaceFriction)
+    conditions: CarlaConditions | None = None
 
     def __post_init__(self) -> None:
         require_positive("target_speed_mps", self.target_speed_mps)
+        if self.surfaces is None:
+            uniform = SurfaceProfile.uniform(self.context.road_surface)
+            object.__setattr__(self, "surfaces", uniform)
+        if self.conditions is None and self.condition_id in SCENARIO_CONDITIONS:
+            object.__setattr__(self, "conditions", SCENARIO_CONDITIONS[self.condition_id])
+
+    @property
+    def surface_profile(self) -> SurfaceProfile:
+        """The road's surfaces along the course."""
+        assert self.surfaces is not None  # set in __post_init__
+        return self.surfaces
+
+    @property
+    def friction(self) -> FrictionProfile:
+        """The true road friction along the course."""
+        return self.surface_profile.friction(self.road_friction)
+
+    def truth_at(self, s_m: float) -> SceneContext:
+        """The true scene context at course arc length ``s_m`` (the surface under the car)."""
+        surface = self.surface_profile.at(s_m)
+        if surface is self.context.road_surface:
+            return self.context
+        return replace(self.context, road_surface=surface)
 
     @property
     def scenario_id(self) -> str:
@@ -84,9 +113,15 @@ def make_scenario(
     town: str,
     condition_id: str,
     speed_kph: float,
-    mapping: MappingConfig | None = None,
+    road: RoadConfig | None = None,
 ) -> Scenario:
     """Build a scenario; ``speed_kph`` is the ego target (N) or the lead speed (L, C).
+
+    Args:
+        town: ``"town03"`` or ``"town04"``.
+        condition_id: N1-N3, L1-L5 or C1-C3.
+        speed_kph: the swept speed.
+        road: the world's true friction per surface (the defaults if omitted).
 
     Raises:
         InvalidInputError: unknown town or condition, or a non-positive speed.
@@ -100,12 +135,17 @@ def make_scenario(
         raise InvalidInputError(str(error)) from None
     if not speed_kph > 0.0:
         raise InvalidInputError(f"speed_kph: must be > 0, got {speed_kph!r}")
-    tables = mapping if mapping is not None else MappingConfig()
-    friction = FrictionProfile.uniform(tables.friction.lookup(condition.context.road_surface))
+    world = road if road is not None else RoadConfig()
     group = _GROUP_BY_PREFIX[condition.condition_id[0]]
     if group is ScenarioGroup.NO_LEAD:
         return Scenario(
-            key, condition.condition_id, condition.context, group, speed_kph * KPH, None, friction
+            key,
+            condition.condition_id,
+            condition.context,
+            group,
+            speed_kph * KPH,
+            None,
+            road_friction=world.friction,
         )
     profile = (
         LeadProfile.BRAKE_TO_STOP
@@ -114,14 +154,22 @@ def make_scenario(
     )
     lead = LeadParameters(profile=profile, speed_mps=speed_kph * KPH)
     target = EGO_TARGET_WITH_LEAD_KPH[key] * KPH
-    return Scenario(key, condition.condition_id, condition.context, group, target, lead, friction)
+    return Scenario(
+        key,
+        condition.condition_id,
+        condition.context,
+        group,
+        target,
+        lead,
+        road_friction=world.friction,
+    )
 
 
-def paper_scenarios(mapping: MappingConfig | None = None) -> list[Scenario]:
+def paper_scenarios(road: RoadConfig | None = None) -> list[Scenario]:
     """The paper's 66 scenarios (18 no-lead, 30 constant-lead, 18 lead-braking)."""
     groups = (("N1", "N2", "N3"), ("L1", "L2", "L3", "L4", "L5"), ("C1", "C2", "C3"))
     return [
-        make_scenario(town, condition, speed, mapping)
+        make_scenario(town, condition, speed, road)
         for conditions in groups
         for condition in conditions
         for town, speeds in TOWN_SPEEDS_KPH.items()

@@ -23,7 +23,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.context.labels import SceneContext, TimeOfDay, Weather
 from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
 from vlm_case.control.pure_pursuit import PositionSource, follow_lane_steer_rad
@@ -37,8 +36,8 @@ class VlmMpcController:
     """The VLM-MPC baseline (see module docstring).
 
     VLM-MPC reads the scene context itself (its parameters come from labels, not from
-    theta), so it implements :class:`~vlm_case.control.base.ContextAware`: the loop hands it
-    each new context.
+    theta): the context in force, which every controller finds in
+    :attr:`~vlm_case.control.base.Observation.context`.
 
     Args:
         route: lane-centre positions for the pure-pursuit tracker.
@@ -50,14 +49,8 @@ class VlmMpcController:
     def __init__(self, route: PositionSource, config: VlmMpcConfig | None = None) -> None:
         self._route = route
         self.config = config if config is not None else VlmMpcConfig()
-        self._weather = Weather.CLEAR
-        self._time = TimeOfDay.DAY
         self._solver = self._build()
         self._last_accel = 0.0
-
-    def set_context(self, context: SceneContext) -> None:
-        """What the model read from the scene (the surface is ignored: no friction model)."""
-        self._weather, self._time = context.weather, context.time_of_day
 
     def reset(self) -> None:
         """Forget the last command."""
@@ -102,7 +95,9 @@ class VlmMpcController:
         del theta  # VLM-MPC has no envelope
         start = time.perf_counter()
         c = self.config
-        choice = c.table.choose(self._weather, self._time)
+        # What the model read from the scene (the surface is ignored: no friction model).
+        context = observation.context.context
+        choice = c.table.choose(context.weather, context.time_of_day)
         follow = observation.lead_valid and observation.gap_m < c.follow_range_m
         v_des = choice.speed_factor * observation.target_speed_mps
         if follow:

@@ -1,0 +1,66 @@
+"""The surrogate: a VLM's measured per-field accuracy and latency, sampled around the truth.
+
+For perception-error studies without a model: each field of the true context is kept with
+its accuracy and otherwise replaced by one of the field's other labels, at random. The draws
+of frame ``i`` come from ``default_rng([seed, i])``, so a run is the same for its seed
+whatever order or thread the frames are read in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from vlm_case.context.backends.base import BackendAnswer, ContextRequest
+from vlm_case.context.labels import FIELD_TYPES, SceneContext
+from vlm_case.context.settings import SurrogateConfig
+
+
+class SurrogateBackend:
+    """Samples answers with :class:`SurrogateConfig`'s accuracies and latency.
+
+    Args:
+        config: accuracies, latency and reported confidence.
+        seed: the run's seed.
+    """
+
+    name = "surrogate"
+
+    def __init__(self, config: SurrogateConfig, seed: int = 0) -> None:
+        self.config = config
+        self._seed = seed
+        self._accuracy = {
+            "road_surface": config.road_surface_accuracy,
+            "weather": config.weather_accuracy,
+            "time_of_day": config.time_of_day_accuracy,
+            "illumination_assistance": config.illumination_accuracy,
+        }
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """The surrogate reads no image."""
+        return None
+
+    def simulated_latency_s(self, rng: np.random.Generator) -> float:
+        """A latency drawn from the measured distribution."""
+        c = self.config
+        return max(c.latency_min_s, float(rng.normal(c.latency_mean_s, c.latency_std_s)))
+
+    def infer(self, request: ContextRequest) -> BackendAnswer:
+        """The truth with each field wrong as often as measured."""
+        rng = np.random.default_rng([self._seed, request.frame_id])
+        changes: dict[str, Any] = {}
+        for name, kind in FIELD_TYPES.items():
+            true = getattr(request.truth, name)
+            if rng.random() >= self._accuracy[name]:
+                others = [label for label in kind if label is not true]
+                changes[name] = others[int(rng.integers(len(others)))]
+        context: SceneContext = replace(request.truth, **changes)
+        return BackendAnswer(
+            frame_id=request.frame_id,
+            context=context,
+            confidence=dict.fromkeys(FIELD_TYPES, self.config.confidence),
+            raw="/".join(context.to_json_dict().values()),
+        )

@@ -1,0 +1,135 @@
+"""The context section of the configuration tree: backend, timing, safeguard, backend settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vlm_case.validation import (
+    ConfigError,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SafeguardConfig:
+    """How answers become the context in force: tighten at once, relax after confirmation.
+
+    Attributes:
+        enabled: off gives the raw behaviour (every validated answer applies at once).
+        relax_confirmations: answers in a row that must agree on a less conservative reading
+            of a field group (the surface for mu; weather, time of day and illumination for
+            o_f) before it replaces the one in force. 1 relaxes on the first answer.
+        relax_min_confidence: each of those answers' confidence in the group must reach this.
+        confirm_first_answer: whether the first answer of a run must be confirmed too before
+            it relaxes the conservative start. Off by default: the start's conservative
+            context is a placeholder, not a reading, and holding it for a period leaves the
+            lead out of following range in the paper's constant-lead runs (the ego has no
+            speed headroom above a lead at its own target speed). The conservative context a
+            stale one gives way to must always be relaxed from with confirmation.
+    """
+
+    enabled: bool = True
+    relax_confirmations: int = 2
+    relax_min_confidence: float = 0.0
+    confirm_first_answer: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("enabled", "confirm_first_answer"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: expected true or false, got {getattr(self, name)!r}")
+        if isinstance(self.relax_confirmations, bool) or self.relax_confirmations < 1:
+            raise ConfigError(f"relax_confirmations: must be >= 1, got {self.relax_confirmations}")
+        require_in_range("relax_min_confidence", self.relax_min_confidence, 0.0, 1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SurrogateConfig:
+    """A stand-in for a VLM: each field right with its measured accuracy, late as measured.
+
+    The defaults are the paper's LoRA-tuned Qwen3-VL-8B on its test set (Table 1: 99.43,
+    99.81, 100.00 and 99.05 % per field) and its closed-loop latency (Table C: 1.24-1.30 s
+    mean; the test-set mean is 1.18 s). A wrong answer picks one of the field's other labels
+    at random (the paper publishes accuracies, not confusion matrices).
+
+    Attributes:
+        road_surface_accuracy, weather_accuracy, time_of_day_accuracy,
+            illumination_accuracy: probability that each field is right.
+        latency_mean_s, latency_std_s: the latency charged on the simulator clock (normal,
+            floored at ``latency_min_s``).
+        latency_min_s: the floor of the latency.
+        confidence: the confidence each answer reports for each field.
+    """
+
+    road_surface_accuracy: float = 0.9943
+    weather_accuracy: float = 0.9981
+    time_of_day_accuracy: float = 1.0
+    illumination_accuracy: float = 0.9905
+    latency_mean_s: float = 1.24
+    latency_std_s: float = 0.1
+    latency_min_s: float = 0.2
+    confidence: float = 0.9
+
+    def __post_init__(self) -> None:
+        for name in (
+            "road_surface_accuracy",
+            "weather_accuracy",
+            "time_of_day_accuracy",
+            "illumination_accuracy",
+            "confidence",
+        ):
+            require_in_range(name, getattr(self, name), 0.0, 1.0)
+        require_non_negative("latency_mean_s", self.latency_mean_s)
+        require_non_negative("latency_std_s", self.latency_std_s)
+        require_non_negative("latency_min_s", self.latency_min_s)
+
+
+@dataclass(frozen=True, slots=True)
+class ContextConfig:
+    """Where the context comes from, and how it reaches the controller (SPEC §7).
+
+    Attributes:
+        backend: ``classifier`` (the default: the embedded model reads the front camera),
+            ``oracle`` (the simulator's truth under the car, no camera), ``surrogate`` (a
+            VLM's measured errors and latency, no camera).
+        period_s: a frame is captured and submitted this often (the paper's VLM: 2 s).
+        realtime: run the runner on the wall clock (the loop paced in real time), as on a
+            vehicle; otherwise the backend's latency is charged on the simulator clock and
+            a run is deterministic for its seed.
+        staleness_limit_s: a context older than this (from its capture) gives way to the
+            most conservative context.
+        answer_timeout_s: an answer counts as never given (and a fresh worker takes the
+            next frame) when, on the simulator clock, the loop has waited this long (wall
+            time) for it once due, or, in real time, this long after its capture.
+        oracle_latency_s, classifier_latency_s: the latency those backends are charged on
+            the simulator clock (the classifier's measured inference time is about 5 ms).
+        safeguard: the safeguard on the answers.
+        surrogate: the surrogate's accuracies and latency.
+        classifier_weights: a classifier weights file; None for the one shipped.
+    """
+
+    backend: str = "classifier"
+    period_s: float = 2.0
+    realtime: bool = False
+    staleness_limit_s: float = 6.0
+    answer_timeout_s: float = 30.0
+    oracle_latency_s: float = 0.0
+    classifier_latency_s: float = 0.02
+    safeguard: SafeguardConfig = field(default_factory=SafeguardConfig)
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+    classifier_weights: str | None = None
+
+    def __post_init__(self) -> None:
+        from vlm_case.context.backends import BACKENDS  # the registry imports this module
+
+        if self.backend not in BACKENDS:
+            known = ", ".join(sorted(BACKENDS))
+            raise ConfigError(f"backend: unknown context backend {self.backend!r}; known: {known}")
+        require_positive("period_s", self.period_s)
+        require_positive("staleness_limit_s", self.staleness_limit_s)
+        require_positive("answer_timeout_s", self.answer_timeout_s)
+        require_non_negative("oracle_latency_s", self.oracle_latency_s)
+        require_non_negative("classifier_latency_s", self.classifier_latency_s)
+        if not isinstance(self.realtime, bool):
+            raise ConfigError(f"realtime: expected true or false, got {self.realtime!r}")

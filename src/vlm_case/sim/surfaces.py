@@ -1,0 +1,81 @@
+"""The road's surfaces along the course, and the friction each really has.
+
+The physics is not the perception: :class:`RoadConfig` is the simulator's own table of the
+true friction per surface, a setting of the world. The perception mapping Phi
+(:class:`vlm_case.context.mapping.FrictionTable`) is what the controller *assumes* a surface
+means; the two start out equal (the paper calibrated Phi in CARLA so that they are), and a
+study may mis-calibrate either without changing the other.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+
+from vlm_case.context.labels import RoadSurface
+from vlm_case.sim.friction import FrictionProfile
+from vlm_case.validation import ConfigError, require_finite, require_in_range
+
+
+@dataclass(frozen=True, slots=True)
+class SurfaceFriction:
+    """The true tyre-road friction coefficient of each surface (CARLA's calibration)."""
+
+    dry: float = 0.8
+    wet: float = 0.4
+    snow: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("dry", "wet", "snow"):
+            require_in_range(name, getattr(self, name), 0.0, 1.5, low_inclusive=False)
+
+    def of(self, surface: RoadSurface) -> float:
+        """The friction coefficient of a surface."""
+        return float(getattr(self, surface.value))
+
+
+@dataclass(frozen=True, slots=True)
+class RoadConfig:
+    """The world's road: the friction its surfaces really have.
+
+    Attributes:
+        friction: true friction per surface (independent of the perception mapping Phi).
+    """
+
+    friction: SurfaceFriction = field(default_factory=SurfaceFriction)
+
+
+@dataclass(frozen=True, slots=True)
+class SurfaceProfile:
+    """The surface per stretch of road: ``surfaces[i]`` from ``starts_m[i]`` (course arc length).
+
+    ``SurfaceProfile.uniform(RoadSurface.SNOW)`` is a snowy road; ``SurfaceProfile((0, 550),
+    (RoadSurface.DRY, RoadSurface.SNOW))`` turns to snow 550 m into the course.
+    """
+
+    starts_m: tuple[float, ...]
+    surfaces: tuple[RoadSurface, ...]
+
+    def __post_init__(self) -> None:
+        if not self.starts_m or len(self.starts_m) != len(self.surfaces):
+            raise ConfigError("surfaces: starts_m and surfaces need the same, >0 length")
+        for i, (start, surface) in enumerate(zip(self.starts_m, self.surfaces, strict=True)):
+            require_finite(f"starts_m[{i}]", start)
+            if not isinstance(surface, RoadSurface):
+                raise ConfigError(f"surfaces[{i}]: {surface!r} is not one of dry, wet, snow")
+        if list(self.starts_m) != sorted(self.starts_m) or self.starts_m[0] > 0.0:
+            raise ConfigError("surfaces: starts_m must increase and begin at or before 0")
+
+    @classmethod
+    def uniform(cls, surface: RoadSurface) -> SurfaceProfile:
+        """The same surface everywhere."""
+        return cls((0.0,), (surface,))
+
+    def at(self, s_m: float) -> RoadSurface:
+        """The surface at course arc length ``s_m``."""
+        index = max(0, bisect.bisect_right(self.starts_m, s_m) - 1)
+        return self.surfaces[index]
+
+    def friction(self, table: SurfaceFriction) -> FrictionProfile:
+        """The true friction along the road, by the world's table."""
+        return FrictionProfile(self.starts_m, tuple(table.of(s) for s in self.surfaces))
