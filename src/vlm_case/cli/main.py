@@ -20,7 +20,9 @@ from vlm_case.cli import (
     dataset_cmd,
     demo,
     envelope_cmd,
+    experiment_cmd,
     render_cmd,
+    reproduce_cmd,
     route_cmd,
     run_cmd,
 )
@@ -61,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     dataset_cmd.register(subparsers)
     classifier_cmd.register(subparsers)
     bench_cmd.register(subparsers)
+    experiment_cmd.register(subparsers)
+    reproduce_cmd.register(subparsers)
     config_parser = subparsers.add_parser("config", help="print the resolved configuration")
     add_json_flag(config_parser)
     config_parser.set_defaults(handler=_config_command)
@@ -87,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The reader went away (``vlm-case ... | head``): not an error of ours. Point stdout
         # at /dev/null so the interpreter's final flush does not fail again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    return 0
+    return int(result.exit_code)
 
 
 if __name__ == "__main__":

@@ -14,10 +14,12 @@ from vlm_case.validation import json_safe
 
 @dataclass(frozen=True, slots=True)
 class CommandResult:
-    """What a command produced: text for people and the same facts as a JSON object."""
+    """What a command produced: text for people and the same facts as a JSON object, and
+    the exit code (non-zero when the command finished but part of its work failed)."""
 
     text: str
     data: dict[str, Any]
+    exit_code: int = 0
 
 
 def emit(result: CommandResult, as_json: bool) -> None:

@@ -146,16 +146,7 @@ def write_run_files(result: EpisodeResult, folder: Path) -> None:
     """Write a run's log, summary and resolved configuration into ``folder`` (a staging one)."""
     run_id = uuid.uuid4().hex
     config_text = dump_config(result.config)
-    arrays = {
-        name: pa.array(
-            result.log[name].tolist() if COLUMN_KINDS[name] is ColumnKind.TEXT else result.log[name]
-        )
-        for name in LOG_COLUMNS
-    }
-    table = pa.table(arrays).replace_schema_metadata(
-        {_META_RUN_ID: run_id.encode(), _META_SCHEMA: str(LOG_SCHEMA_VERSION).encode()}
-    )
-    pq.write_table(table, folder / LOG_FILE)
+    pq.write_table(log_table(result.log, run_id), folder / LOG_FILE)
     (folder / CONFIG_FILE).write_text(config_text, encoding="utf-8")
     summary = {
         **result.summary(),
@@ -188,11 +179,31 @@ def _read_summary(path: Path) -> dict[str, Any]:
     return summary
 
 
+def log_table(log: RunLog, run_id: str) -> pa.Table:
+    """A run's log as an Arrow table, its metadata naming the run and the schema version."""
+    arrays = {
+        name: pa.array(log[name].tolist() if COLUMN_KINDS[name] is ColumnKind.TEXT else log[name])
+        for name in LOG_COLUMNS
+    }
+    return pa.table(arrays).replace_schema_metadata(
+        {_META_RUN_ID: run_id.encode(), _META_SCHEMA: str(LOG_SCHEMA_VERSION).encode()}
+    )
+
+
 def _read_log(path: Path, run_id: str) -> RunLog:
     try:
         table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as error:
         raise RunFileError(f"{path}: not a Parquet file ({error})") from None
+    return table_log(table, path, run_id, f"{path.parent / SUMMARY_FILE}")
+
+
+def table_log(table: pa.Table, path: Path, run_id: str, owner: str) -> RunLog:
+    """The log in ``table`` (read from ``path``), checked to be ``run_id``'s and of this schema.
+
+    Raises:
+        RunFileError: another schema version, another run's log, or missing columns.
+    """
     metadata = table.schema.metadata or {}
     version = metadata.get(_META_SCHEMA, b"1").decode()
     if version != str(LOG_SCHEMA_VERSION):
@@ -202,8 +213,7 @@ def _read_log(path: Path, run_id: str) -> RunLog:
         )
     if metadata.get(_META_RUN_ID, b"").decode() != run_id:
         raise RunFileError(
-            f"{path}: belongs to another run than {path.parent / SUMMARY_FILE} "
-            "(the folder mixes two runs; rerun it)"
+            f"{path}: belongs to another run than {owner} (the two were mixed; rerun it)"
         )
     missing = [name for name in LOG_COLUMNS if name not in table.column_names]
     if missing:

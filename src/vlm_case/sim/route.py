@@ -337,6 +337,11 @@ def load_route(
 
 def write_route_csv(samples: dict[str, FloatArray], path: Path) -> None:
     """Write route samples in the shipped CSV format (columns :data:`ROUTE_COLUMNS`)."""
+    path.write_text(route_csv_text(samples), encoding="utf-8")
+
+
+def route_csv_text(samples: dict[str, FloatArray]) -> str:
+    """Route samples as the text of a route CSV (what :func:`write_route_csv` writes)."""
     formats = ("%.2f", "%.4f", "%.4f", "%.6f", "%.7f", "%.3f")
     heading = np.asarray(samples["heading_rad"])
     wrapped = dict(samples, heading_rad=np.asarray(_wrap(heading)))
@@ -345,7 +350,7 @@ def write_route_csv(samples: dict[str, FloatArray], path: Path) -> None:
         rows.append(
             ",".join(fmt % wrapped[c][i] for fmt, c in zip(formats, ROUTE_COLUMNS, strict=True))
         )
-    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    return "\n".join(rows) + "\n"
 
 
 def load_route_csv(

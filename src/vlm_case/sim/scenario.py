@@ -61,6 +61,7 @@ class Scenario:
             unless given).
         road_friction: the true friction of each surface (the world's, not Phi's).
         conditions: the CARLA-style weather and lights the camera renders.
+        name: the scenario's id when it is not one of the paper's (see ``scenario_id``).
     """
 
     town: str
@@ -72,6 +73,7 @@ class Scenario:
     surfaces: SurfaceProfile | None = None
     road_friction: SurfaceFriction = field(default_factory=SurfaceFriction)
     conditions: CarlaConditions | None = None
+    name: str | None = None
 
     def __post_init__(self) -> None:
         require_positive("target_speed_mps", self.target_speed_mps)
@@ -101,7 +103,10 @@ class Scenario:
 
     @property
     def scenario_id(self) -> str:
-        """A stable id, e.g. ``town04-C3-90`` (``-ideal-lead`` when the lead ignores grip)."""
+        """A stable id, e.g. ``town04-C3-90`` (``-ideal-lead`` when the lead ignores grip),
+        or the ``name`` a user-defined scenario was given."""
+        if self.name is not None:
+            return self.name
         swept = self.lead.speed_mps if self.lead is not None else self.target_speed_mps
         ideal = self.lead is not None and self.lead.brake_model is LeadBrakeModel.IDEAL
         return f"{self.town}-{self.condition_id}-{round(swept / KPH)}" + (

@@ -1,0 +1,161 @@
+"""Where runs execute: in this process, in a local process pool, or on a Ray cluster.
+
+Every executor takes the same :class:`~vlm_case.experiments.runs.RunSpec` values and yields
+the same :func:`~vlm_case.experiments.runs.execute_run` results as runs finish, in whatever
+order they finish; only the parent process writes the store. Workers live for the whole
+sweep, so each builds a solver, loads a course or a context model once and reuses it for
+every later run that needs it (the MPC's solvers are shared per configuration within a
+process, :func:`vlm_case.control.mpc.problem.shared_problem`).
+
+- ``local``: a pool of ``workers`` processes (spawned, so no solver or database state
+  crosses a fork; each exits when the parent is gone); one worker runs in this process.
+- ``ray``: one Ray task per run (``ray`` is the optional ``ray`` extra). ``address`` joins a
+  running cluster (``ray start --head`` or ``auto``); without it a local Ray instance with
+  ``workers`` CPUs is started and stopped around the sweep.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import multiprocessing
+import os
+import threading
+import time
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from vlm_case.experiments.runs import RunFailure, RunRecord, RunSpec, execute_run
+from vlm_case.validation import InvalidInputError, UnavailableError
+
+Outcome = tuple[RunSpec, RunRecord | RunFailure]
+
+PARENT_CHECK_S = 1.0
+"""How often a pool worker checks that the sweep that started it is still there."""
+
+
+class ExecutorKind(enum.StrEnum):
+    """The executors."""
+
+    LOCAL = "local"
+    RAY = "ray"
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """End this worker once its parent is gone (a killed sweep leaves no idle workers)."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _one_thread_children() -> Iterator[None]:
+    """Spawn children with one BLAS thread each (a worker per core; more only contend).
+
+    The variable must be in the environment a child starts with: NumPy reads it on import.
+    """
+    before = os.environ.get("OMP_NUM_THREADS")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("OMP_NUM_THREADS", None)
+
+
+def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
+    """Execute ``runs`` on ``workers`` local processes (in this one when ``workers`` is 1)."""
+    if workers < 1:
+        raise InvalidInputError(f"--workers: must be >= 1, got {workers}")
+    if workers == 1 or len(runs) <= 1:
+        for spec in runs:
+            yield spec, execute_run(spec)
+        return
+    context = multiprocessing.get_context("spawn")
+    with (
+        _one_thread_children(),
+        ProcessPoolExecutor(
+            max_workers=min(workers, len(runs)),
+            mp_context=context,
+            initializer=_watch_parent,
+            initargs=(os.getpid(),),
+        ) as pool,
+    ):
+        pending: dict[Future[RunRecord | RunFailure], RunSpec] = {
+            pool.submit(execute_run, spec): spec for spec in runs
+        }
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield pending.pop(future), future.result()
+        finally:
+            for future in pending:
+                future.cancel()
+
+
+def _ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise UnavailableError("the ray executor needs Ray: pip install 'vlm-case[ray]'") from None
+    return ray
+
+
+def run_ray(runs: list[RunSpec], workers: int, address: str | None = None) -> Iterator[Outcome]:
+    """Execute ``runs`` as Ray tasks, on a local instance of ``workers`` CPUs or at ``address``."""
+    ray = _ray()
+    started = not ray.is_initialized()
+    if started:
+        options: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "configure_logging": False,
+        }
+        if address is None:
+            options["num_cpus"] = workers
+        else:
+            options["address"] = address
+        ray.init(**options)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(execute_run).options(
+            runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}}
+        )
+        pending = {task.remote(spec): spec for spec in runs}
+        try:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    spec = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except ray.exceptions.RayError as error:  # a worker died, not the run
+                        result = RunFailure(spec.key, f"ray: {type(error).__name__}", str(error))
+                    yield spec, result
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def execute(
+    runs: list[RunSpec],
+    kind: ExecutorKind = ExecutorKind.LOCAL,
+    *,
+    workers: int = 1,
+    address: str | None = None,
+) -> Iterator[Outcome]:
+    """Execute ``runs`` with the chosen executor, yielding each as it finishes."""
+    if kind is ExecutorKind.RAY:
+        return run_ray(runs, workers, address)
+    if address is not None:
+        raise InvalidInputError("--address: only the ray executor joins a cluster")
+    return run_local(runs, workers)

@@ -1,0 +1,303 @@
+"""``REPORT.md`` of a reproduction: what ran, the tables beside the paper, the figures, and a
+section per disagreement saying what our runs show and which difference of the physics bears
+on it.
+
+The reasons are statements about the model (what our simulator and controllers do, and what
+the paper leaves unpublished), attached by rule to the cells that differ: a failure mode
+seen in our runs picks its reason, never a tuned parameter. The evidence of each section
+(outcome counts, values) comes from the store.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vlm_case import __version__
+from vlm_case.config import VlmCaseConfig, dump_config
+from vlm_case.experiments.aggregate import LANE_KEEPING_FAILURES, by_cell
+from vlm_case.experiments.perception_table import table1_markdown
+from vlm_case.experiments.tables import (
+    CONDITION_LABELS,
+    CONTROLLER_LABELS,
+    MARK,
+    Table,
+    TableRow,
+    to_markdown,
+)
+
+if TYPE_CHECKING:
+    from vlm_case.experiments.reproduce import ReproduceResult
+
+REASONS: dict[str, str] = {
+    "longitudinal": (
+        "Failures here end behind the lead (collision or a stop inside the minimum gap). Our "
+        "lead commands the SPEC's 6 m/s^2 hard brake and achieves it only as far as 0.95 mu g "
+        "of the road under it allows, like an ABS-braked car; the paper says only that its "
+        "CARLA lead 'brakes hard to a stop', and CARLA's achieved deceleration is unpublished. "
+        "A controller that keeps no context-aware gap (Base MPC: none; Fixed-Envelope: the "
+        "dry-road gap on every surface; VLM-MPC: a headway, braking at most 3 m/s^2) then "
+        "has less room than the lead's stop needs. How hard the lead stops decides these "
+        "cells: `python scripts/lead_braking_group.py --lead-efficiency 0.7` or "
+        "`--lead-brake-mps2 3.5` shows the sensitivity."
+    ),
+    "lateral": (
+        "Failures here leave the lane or lose heading. They are decided by our plant's tyres "
+        "(magic formula with a friction ellipse, no ABS, SPEC §5) on the true friction, where "
+        "the paper's are CARLA's vehicle physics. Some cells sit on the physical edge: on snow "
+        "Town04 at 70 km/h needs 98.5 % of mu g on its 195.5 m arc and Town03 at 40 km/h 101 % "
+        "on its 61.9 m arc (SPEC §4a.9), so whether a non-adaptive controller survives the "
+        "lowest speed can go either way."
+    ),
+    "better": (
+        "The paper reports failures in these cells that our runs do not show. Our plant and "
+        "our lead are not CARLA's, and where the paper's failures are few (one run of 18 is "
+        "5.6 %) a different draw of seeds alone can remove them; the outcome counts below are "
+        "ours."
+    ),
+    "ttc": (
+        "Minimum TTC depends on the gap kept when the lead brakes and on how hard the lead "
+        "stops. Ours brakes at up to 6 m/s^2 (on dry, 0.95 mu g = 7.5 m/s^2 would allow it), "
+        "and the envelope's RSS gap and the MPC's spacing follow SPEC §3-§4 with the paper's "
+        "unpublished weights replaced by ours; a harsher or softer lead moves every TTC."
+    ),
+    "lateral_metrics": (
+        "Clearance and lateral error come from our lane-keeping weights (SPEC §4a.5) on a "
+        "kinematic prediction model over a dynamic plant; the paper's MPC weights and CARLA's "
+        "vehicle are not published, so lane keeping of a few centimetres differs."
+    ),
+    "speed": (
+        "Mean speed over successful runs depends on which runs succeed and on how the "
+        "controller slows for curves: ours uses the friction-limited curve-speed profile "
+        "(beta 0.8) and the cornering penalty (eta 0.7) of SPEC §4a.4, the paper's values are "
+        "unpublished."
+    ),
+    "gap": (
+        "The following gap is the MPC's desired spacing d_h + tau_h v + Delta_lon(v, o_f) "
+        "(SPEC §4a.6) with the SPEC's d_h and tau_h; VLM-MPC's comes from its context table's "
+        "headway. The paper's spacing parameters are unpublished, and its mean gap includes the "
+        "closing from the 30 m start as ours does (the converged gap is printed beside it)."
+    ),
+}
+
+
+REASON_TITLES: dict[str, str] = {
+    "longitudinal": "Failures behind the lead: how hard the lead stops",
+    "lateral": "Lateral failures: the tyres and the physical edge",
+    "better": "Where our runs succeed more often than the paper's",
+    "ttc": "Minimum TTC: the gap kept and the lead's deceleration",
+    "lateral_metrics": "Lane keeping: clearance and lateral error",
+    "speed": "Mean speed without a lead",
+    "gap": "The following gap",
+}
+
+
+def _code_version() -> str:
+    """The package version and, in a git checkout, the commit (with ``+dirty``)."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return f"vlm-case {__version__}"
+    return f"vlm-case {__version__}, git {commit}{'+dirty' if dirty else ''}"
+
+
+def _outcomes_text(counts: dict[str, int]) -> str:
+    return ", ".join(f"{name.replace('_', ' ')} {n}" for name, n in sorted(counts.items()))
+
+
+def _reasons(row: TableRow, table: Table, outcomes: dict[str, int]) -> list[str]:
+    """Which reasons bear on a row's marked cells."""
+    picked: list[str] = []
+    for metric, ours, paper, differs in zip(
+        table.spec.metrics, row.ours, row.paper, row.differs, strict=True
+    ):
+        if not differs:
+            continue
+        if metric.kind in ("rate", "per_km"):
+            failed = {k: v for k, v in outcomes.items() if k != "success"}
+            worse = (ours.mean < paper.mean) if metric.kind == "rate" else ours.mean > paper.mean
+            if not worse:
+                picked.append("better")
+            elif any(k in LANE_KEEPING_FAILURES for k in failed):
+                picked.append("lateral")
+            if worse and any(k not in LANE_KEEPING_FAILURES for k in failed):
+                picked.append("longitudinal")
+        elif metric.header.startswith("Min TTC"):
+            picked.append("ttc")
+        elif metric.header.startswith(("Min clearance", "Mean |e_y|")):
+            departed = any(k in LANE_KEEPING_FAILURES for k in outcomes)
+            picked.append("lateral" if departed else "lateral_metrics")
+        elif metric.header.startswith("Mean speed"):
+            picked.append("speed")
+        elif "gap" in metric.header.lower():
+            picked.append("gap")
+    return list(dict.fromkeys(picked))
+
+
+def disagreement_sections(tables: list[Table], records: list[dict[str, Any]]) -> str:
+    """A section per reason, listing the cells it bears on with our runs' evidence."""
+    cells = by_cell(records)
+    by_reason: dict[str, list[str]] = {reason: [] for reason in REASONS}
+    for table in tables:
+        for row in table.rows:
+            if not any(row.differs):
+                continue
+            cell = cells[(row.condition, row.controller)]
+            what = "; ".join(
+                f"{metric.header} {metric.text(ours)} (paper {metric.text(paper)})"
+                for metric, ours, paper, differs in zip(
+                    table.spec.metrics, row.ours, row.paper, row.differs, strict=True
+                )
+                if differs
+            )
+            line = (
+                f"- {table.spec.title.split(':')[0]}, "
+                f"{CONDITION_LABELS.get(row.condition, row.condition)}, "
+                f"{CONTROLLER_LABELS.get(row.controller, row.controller)}: {what}. Our "
+                f"{row.runs} runs: {_outcomes_text(cell.paper_outcomes)}."
+            )
+            for reason in _reasons(row, table, cell.outcomes):
+                by_reason[reason].append(line)
+    lines: list[str] = []
+    for reason, entries in by_reason.items():
+        if not entries:
+            continue
+        lines += [f"### {REASON_TITLES[reason]}", "", REASONS[reason], "", *entries, ""]
+    return "\n".join(lines) if lines else "Every cell agrees with the paper within its spread.\n"
+
+
+def _success_overview(records: list[dict[str, Any]]) -> str:
+    order = list(CONTROLLER_LABELS)
+    counts: dict[tuple[str, str], list[int]] = {}
+    for record in records:
+        tally = counts.setdefault((str(record["group"]), str(record["controller"])), [0, 0])
+        tally[0] += record["outcome"] == "success"
+        tally[1] += 1
+    lines = ["| Group | Controller | Runs | Success (%) |", "| --- | --- | ---: | ---: |"]
+    groups = ("lead_braking", "no_lead", "constant_lead")
+    for (group, controller), (successes, runs) in sorted(
+        counts.items(),
+        key=lambda item: (
+            groups.index(item[0][0]) if item[0][0] in groups else len(groups),
+            order.index(item[0][1]) if item[0][1] in order else len(order),
+        ),
+    ):
+        name = CONTROLLER_LABELS.get(controller, controller)
+        lines.append(f"| {group} | {name} | {runs} | {100.0 * successes / runs:.1f} |")
+    return "\n".join(lines)
+
+
+def write_report(
+    result: ReproduceResult,
+    records: list[dict[str, Any]],
+    config: VlmCaseConfig,
+    *,
+    quick: bool,
+    command: str,
+) -> Path:
+    """Write ``REPORT.md`` (see module docstring)."""
+    from vlm_case.experiments.reproduce import timing_summary
+
+    sweep = result.sweep
+    timing = timing_summary(records)
+    total = timing["wall_s"] or 1.0
+    mode = "quick (a representative subset)" if quick else "full (every run behind Tables 2-5)"
+    share = {key: 100.0 * value / total for key, value in timing.items()}
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "# vlm-case: the VLM-CASE paper's closed-loop evidence, reproduced",
+        "",
+        f"- Mode: {mode}",
+        f"- Command: `{command}`",
+        f"- Code: {_code_version()}; written {now}",
+        f"- Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}",
+        f"- Context backend: {config.context.backend} (safeguard "
+        f"{'on' if config.context.safeguard.enabled else 'off'}); MPC solver "
+        f"{config.controller.mpc.solver}",
+        f"- Runs: {result.runs} planned; {sweep.executed} run by this invocation, "
+        f"{sweep.skipped} already in the store; {len(sweep.errors)} raised an error",
+        f"- This invocation took {result.wall_s:.1f} s ({sweep.wall_s:.1f} s sweeping, "
+        f"{sweep.run_wall_s:.1f} s of run time over its workers).",
+        "",
+        *(
+            [
+                "The quick subset drives each town at its top speed with one seed, while the "
+                "paper averages over every speed and three seeds: aggregates such as mean "
+                "speed and mean gap are not comparable with the paper's in this mode, and a "
+                "success rate over two runs moves in steps of 50 %.",
+                "",
+            ]
+            if quick
+            else []
+        ),
+        "## Where the run time goes",
+        "",
+        f"Over the {len(records)} stored runs of this report, {timing['wall_s']:.1f} s of run "
+        f"time: composing {share['compose_s']:.1f} % (the first run of a solver in a worker "
+        f"loads it), driving {share['drive_s']:.1f} % (of which the controller's decisions "
+        f"{share['controller_s']:.1f} %, the rest the plant, the context and the loop), "
+        f"encoding the log {share['encode_s']:.1f} %.",
+        "",
+        "## Success by group and controller",
+        "",
+        _success_overview(records),
+        "",
+    ]
+    for table in result.tables:
+        lines += [
+            f"## {table.spec.title}",
+            "",
+            f"{table.differences} cell(s) differ from the paper ({MARK}).",
+            "",
+            to_markdown(table, beside=True),
+        ]
+    lines += [
+        "## Table 1: context inference",
+        "",
+        f"The embedded classifier: {result.perception_note}",
+        "",
+        table1_markdown(result.perception),
+        "## Figures",
+        "",
+    ]
+    for name, paths in result.figures.items():
+        pngs = [p for p in paths if p.suffix == ".png"]
+        if not pngs:
+            lines.append(f"- {name}: no runs for it in this report.")
+        for png in pngs:
+            lines.append(f"![{png.stem}]({png.relative_to(result.out).as_posix()})")
+    lines += [
+        "",
+        "## Where we differ from the paper, and why",
+        "",
+        disagreement_sections(result.tables, records),
+        "## Configuration",
+        "",
+        "Every run used this resolved configuration, with its own `controller.name`:",
+        "",
+        "```yaml",
+        dump_config(config).rstrip(),
+        "```",
+        "",
+    ]
+    result.report.write_text("\n".join(lines), encoding="utf-8")
+    return result.report

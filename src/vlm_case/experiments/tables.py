@@ -1,0 +1,391 @@
+"""The paper's Tables 2-5 from stored runs, alone and beside the published values.
+
+Each table is a :class:`TableSpec`: its conditions, its controllers and its metric columns,
+as the paper prints them. :func:`build_table` fills one from run summaries; the writers
+render it as CSV, Markdown and LaTeX (booktabs), with or without the published values
+(``experiments/data/``, shipped with attribution).
+
+A cell differs from the paper (marked ``†``) when:
+
+- success rate: the two values differ (as printed, two decimals);
+- failures per km: by more than ``max(0.1, 25 %)`` of the paper's value;
+- a mean +/- std metric: our mean lies outside the paper's mean +/- its std (or a small
+  absolute tolerance where the paper's std is smaller: 0.1 s, 0.02 m, 0.005 m, 1 km/h, 1 m).
+
+The paper prints ``n/a`` for VLM-MPC's lateral metrics (its lateral tracker is separate);
+there is nothing to compare there, and ours are printed as measured.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from vlm_case.experiments.aggregate import CellMetrics, Stat, by_cell
+
+CONTROLLER_LABELS: dict[str, str] = {
+    "base-mpc": "Base MPC",
+    "vlm-mpc": "VLM-MPC",
+    "fixed-envelope-mpc": "Fixed-Envelope MPC",
+    "visibility-only-mpc": "Visibility-only adaptation",
+    "friction-only-mpc": "Friction-only adaptation",
+    "case-mpc": "VLM-CASE-MPC (Ours)",
+    "pure-pursuit": "Pure pursuit",
+    "pure-pursuit+filter": "Pure pursuit + safety filter",
+}
+"""Controllers as the paper names them."""
+
+CONDITION_LABELS: dict[str, str] = {
+    "N1": "N1 dry",
+    "N2": "N2 wet",
+    "N3": "N3 snow",
+    "L1": "L1 clear day",
+    "L2": "L2 fog day",
+    "L3": "L3 night strong",
+    "L4": "L4 night partial",
+    "L5": "L5 night none",
+    "C1": "C1 dry",
+    "C2": "C2 wet",
+    "C3": "C3 snow",
+}
+
+MARK = "†"
+
+
+@dataclass(frozen=True)
+class Value:
+    """A table cell: a number with an optional spread, or nothing (``n/a``)."""
+
+    mean: float
+    std: float | None = None
+
+    @property
+    def missing(self) -> bool:
+        """No value (``n/a``)."""
+        return not math.isfinite(self.mean)
+
+
+NA = Value(math.nan)
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A column: its header, how to read it from a cell, how it is printed and compared."""
+
+    header: str
+    published: str
+    read: Callable[[CellMetrics], Value]
+    digits: int
+    tolerance: float
+    kind: str = "stat"  # "rate" (success), "per_km" (failures/km), "stat" (mean +/- std)
+
+    def text(self, value: Value) -> str:
+        """The value as printed."""
+        if value.missing:
+            return "n/a"
+        if value.std is None or not math.isfinite(value.std):
+            return f"{value.mean:.{self.digits}f}"
+        return f"{value.mean:.{self.digits}f} +/- {value.std:.{self.digits}f}"
+
+    def differs(self, ours: Value, paper: Value) -> bool:
+        """Whether ours differs from the paper's (see module docstring)."""
+        if ours.missing or paper.missing:
+            return False
+        delta = abs(ours.mean - paper.mean)
+        if self.kind == "rate":
+            return round(ours.mean, 2) != round(paper.mean, 2)
+        if self.kind == "per_km":
+            return delta > max(self.tolerance, 0.25 * abs(paper.mean))
+        return delta > max(paper.std or 0.0, self.tolerance)
+
+
+def _stat(pick: Callable[[CellMetrics], Stat]) -> Callable[[CellMetrics], Value]:
+    def read(cell: CellMetrics) -> Value:
+        stat = pick(cell)
+        return Value(stat.mean, stat.std) if stat.n else NA
+
+    return read
+
+
+SUCCESS = Metric("Success (%)", "Success (%)", lambda c: Value(c.success_pct), 2, 0.0, "rate")
+FAILURES = Metric("Failure/km", "Failure/km", lambda c: Value(c.failures_per_km), 2, 0.1, "per_km")
+MIN_TTC = Metric("Min TTC (s)", "Min TTC (s)", _stat(lambda c: c.min_ttc_s), 2, 0.1)
+CLEARANCE = Metric(
+    "Min clearance (m)", "Min clearance (m)", _stat(lambda c: c.min_clearance_m), 3, 0.02
+)
+LATERAL = Metric(
+    "Mean |e_y| (m)", "Mean |e_y| (m)", _stat(lambda c: c.mean_abs_lateral_offset_m), 4, 0.005
+)
+SPEED = Metric("Mean speed (km/h)", "Mean speed (km/h)", _stat(lambda c: c.mean_speed_kph), 1, 1.0)
+GAP = Metric("Mean gap (m)", "Mean gap (m)", _stat(lambda c: c.mean_gap_m), 1, 1.0)
+GAP_CONVERGED = Metric(
+    "Gap after convergence (m)", "", _stat(lambda c: c.mean_gap_converged_m), 1, 1.0
+)
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One of the paper's closed-loop tables."""
+
+    name: str
+    title: str
+    conditions: tuple[str, ...]
+    controllers: tuple[str, ...]
+    metrics: tuple[Metric, ...]
+    published_file: str
+    note: str
+
+
+LEAD_BRAKING_CONTROLLERS = ("base-mpc", "vlm-mpc", "fixed-envelope-mpc", "case-mpc")
+TABLES: tuple[TableSpec, ...] = (
+    TableSpec(
+        "table2_lead_brake",
+        "Table 2: lead braking by condition and controller",
+        ("C1", "C2", "C3"),
+        LEAD_BRAKING_CONTROLLERS,
+        (SUCCESS, FAILURES, MIN_TTC, CLEARANCE, LATERAL),
+        "lead_brake_main.csv",
+        "Min TTC over runs without a lane-keeping failure that closed on the lead; the rest "
+        "over all runs.",
+    ),
+    TableSpec(
+        "table3_no_lead",
+        "Table 3: no lead by road surface and controller",
+        ("N1", "N2", "N3"),
+        ("base-mpc", "fixed-envelope-mpc", "case-mpc"),
+        (SUCCESS, FAILURES, SPEED, CLEARANCE, LATERAL),
+        "no_lead_main.csv",
+        "Mean speed over successful runs; the rest over all runs.",
+    ),
+    TableSpec(
+        "table4_constant_lead",
+        "Table 4: constant lead by visibility condition and controller",
+        ("L1", "L2", "L3", "L4", "L5"),
+        LEAD_BRAKING_CONTROLLERS,
+        (SUCCESS, GAP, GAP_CONVERGED, CLEARANCE, LATERAL),
+        "constant_lead_main.csv",
+        "Mean gaps over successful runs (after convergence: the run's second half); the rest "
+        "over all runs.",
+    ),
+    TableSpec(
+        "table5_ablation",
+        "Table 5: ablation on lead braking",
+        ("C1", "C2", "C3"),
+        ("fixed-envelope-mpc", "visibility-only-mpc", "friction-only-mpc", "case-mpc"),
+        (SUCCESS, FAILURES, MIN_TTC, CLEARANCE, LATERAL),
+        "lead_brake_ablation.csv",
+        "Visibility-only and friction-only adapt one parameter, the other frozen at its "
+        "nominal value.",
+    ),
+)
+"""Tables 2-5 of the paper."""
+
+
+def _parse_published(text: str) -> Value:
+    text = text.strip()
+    if not text or text == "n/a":
+        return NA
+    if "+/-" in text:
+        mean, std = text.split("+/-")
+        return Value(float(mean), float(std))
+    return Value(float(text))
+
+
+def published_values(spec: TableSpec) -> dict[tuple[str, str], dict[str, Value]]:
+    """The paper's values of a table: (condition, controller) -> column header -> value."""
+    text = (
+        resources.files("vlm_case.experiments")
+        .joinpath("data", spec.published_file)
+        .read_text(encoding="utf-8")
+    )
+    by_label = {label: name for name, label in CONTROLLER_LABELS.items()}
+    out: dict[tuple[str, str], dict[str, Value]] = {}
+    condition = ""
+    for row in csv.DictReader(io.StringIO(text)):
+        if row["Condition"]:
+            condition = row["Condition"].split()[0]
+        controller = by_label[row["Controller"]]
+        out[(condition, controller)] = {
+            key: _parse_published(value)
+            for key, value in row.items()
+            if key not in {"Condition", "Controller"}
+        }
+    return out
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One row: a condition and controller, our values, the paper's, and which differ."""
+
+    condition: str
+    controller: str
+    runs: int
+    ours: tuple[Value, ...]
+    paper: tuple[Value, ...]
+    differs: tuple[bool, ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A filled table."""
+
+    spec: TableSpec
+    rows: tuple[TableRow, ...]
+
+    @property
+    def differences(self) -> int:
+        """Cells that differ from the paper."""
+        return sum(sum(row.differs) for row in self.rows)
+
+
+def build_table(spec: TableSpec, summaries: list[dict[str, Any]]) -> Table:
+    """Fill ``spec`` from run summaries (cells without runs are left out)."""
+    cells = by_cell(summaries)
+    paper = published_values(spec)
+    rows = []
+    for condition in spec.conditions:
+        for controller in spec.controllers:
+            cell = cells.get((condition, controller))
+            if cell is None:
+                continue
+            ours = tuple(metric.read(cell) for metric in spec.metrics)
+            published = paper.get((condition, controller), {})
+            theirs = tuple(published.get(metric.published, NA) for metric in spec.metrics)
+            differs = tuple(
+                metric.differs(a, b)
+                for metric, a, b in zip(spec.metrics, ours, theirs, strict=True)
+            )
+            rows.append(TableRow(condition, controller, cell.runs, ours, theirs, differs))
+    return Table(spec, tuple(rows))
+
+
+def _cell(metric: Metric, ours: Value, paper: Value, differs: bool, beside: bool) -> str:
+    text = metric.text(ours)
+    if beside and metric.published:
+        text += f" ({metric.text(paper)})" + (f" {MARK}" if differs else "")
+    return text
+
+
+def to_markdown(table: Table, *, beside: bool) -> str:
+    """The table in Markdown (with the paper's values in parentheses when ``beside``)."""
+    spec = table.spec
+    headers = [
+        "Condition",
+        "Controller",
+        "Runs",
+        *(m.header.replace("|", "\\|") for m in spec.metrics),
+    ]
+    lines = [
+        f"**{spec.title}**" + (" (ours, and the paper's in parentheses)" if beside else ""),
+        "",
+        "| " + " | ".join(headers) + " |",
+        "| " + " | ".join(["---", "---"] + ["---:"] * (len(headers) - 2)) + " |",
+    ]
+    for row in table.rows:
+        cells = [
+            _cell(m, a, b, d, beside)
+            for m, a, b, d in zip(spec.metrics, row.ours, row.paper, row.differs, strict=True)
+        ]
+        label = CONDITION_LABELS.get(row.condition, row.condition)
+        name = CONTROLLER_LABELS.get(row.controller, row.controller)
+        lines.append("| " + " | ".join([label, name, str(row.runs), *cells]) + " |")
+    lines += ["", f"_{spec.note}_"]
+    if beside:
+        lines.append(f"_{MARK}: differs from the paper beyond its spread (see the tables module)._")
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(table: Table, *, beside: bool) -> str:
+    """The table as CSV: one row per cell and metric (mean, std; the paper's and the mark)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    header = ["condition", "controller", "runs", "metric", "mean", "std"]
+    if beside:
+        header += ["paper_mean", "paper_std", "differs"]
+    writer.writerow(header)
+
+    def number(value: float | None) -> str:
+        return "" if value is None or not math.isfinite(value) else repr(round(value, 6))
+
+    for row in table.rows:
+        for metric, ours, paper, differs in zip(
+            table.spec.metrics, row.ours, row.paper, row.differs, strict=True
+        ):
+            line = [
+                row.condition,
+                row.controller,
+                row.runs,
+                metric.header,
+                number(ours.mean),
+                number(ours.std),
+            ]
+            if beside:
+                line += [number(paper.mean), number(paper.std), "yes" if differs else "no"]
+            writer.writerow(line)
+    return buffer.getvalue()
+
+
+def _tex(text: str) -> str:
+    return (
+        text.replace("\\", "\\textbackslash{}")
+        .replace("|e_y|", "$|e_y|$")
+        .replace("%", "\\%")
+        .replace("&", "\\&")
+        .replace("_", "\\_")
+        .replace("$|e\\_y|$", "$|e_y|$")
+        .replace("+/-", "$\\pm$")
+        .replace(MARK, "$^\\dagger$")
+    )
+
+
+def to_latex(table: Table, *, beside: bool) -> str:
+    """The table as a LaTeX ``tabular`` with booktabs rules."""
+    spec = table.spec
+    headers = ["Condition", "Controller", "Runs", *(m.header for m in spec.metrics)]
+    lines = [
+        "% " + spec.title + (" (ours, the paper's in parentheses)" if beside else ""),
+        "\\begin{tabular}{ll" + "r" * (len(headers) - 2) + "}",
+        "\\toprule",
+        " & ".join(_tex(h) for h in headers) + " \\\\",
+        "\\midrule",
+    ]
+    previous = None
+    for row in table.rows:
+        if previous is not None and row.condition != previous:
+            lines.append("\\midrule")
+        label = (
+            CONDITION_LABELS.get(row.condition, row.condition) if row.condition != previous else ""
+        )
+        previous = row.condition
+        cells = [
+            _cell(m, a, b, d, beside)
+            for m, a, b, d in zip(spec.metrics, row.ours, row.paper, row.differs, strict=True)
+        ]
+        name = CONTROLLER_LABELS.get(row.controller, row.controller)
+        lines.append(" & ".join(_tex(c) for c in [label, name, str(row.runs), *cells]) + " \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(summaries: list[dict[str, Any]], directory: Path) -> list[Table]:
+    """Write each of Tables 2-5 that the runs fill, alone and beside the paper, in CSV,
+    Markdown and LaTeX (``DIR/table2_lead_brake.md``, ``DIR/table2_lead_brake_vs_paper.md``,
+    ...); returns the filled tables."""
+    directory.mkdir(parents=True, exist_ok=True)
+    filled = []
+    for spec in TABLES:
+        table = build_table(spec, summaries)
+        if not table.rows:
+            continue
+        filled.append(table)
+        for beside, suffix in ((False, ""), (True, "_vs_paper")):
+            for render, extension in ((to_csv, "csv"), (to_markdown, "md"), (to_latex, "tex")):
+                path = directory / f"{spec.name}{suffix}.{extension}"
+                path.write_text(render(table, beside=beside), encoding="utf-8")
+    return filled
