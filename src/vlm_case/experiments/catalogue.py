@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import hashlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from vlm_case.context.conditions import get_condition
 from vlm_case.context.labels import RoadSurface, SceneContext
@@ -74,7 +74,7 @@ class RouteSpec:
     """
 
     name: str
-    csv_text: str | None = None
+    csv_text: str | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.csv_text is None and self.name not in TOWNS:

@@ -2,11 +2,12 @@
 
 - Figure 5: run outcomes of the lead-braking group by condition and controller (the paper's
   count of outcomes, ``paper_outcome``).
-- Figure 6: trajectories under snow (C3) in lead braking: each controller's path with the
-  lane's edges, both towns at their top lead speed, from the lead's brake onward.
+- Figure 6: trajectories under snow (C3) in lead braking, straightened along the lane: each
+  controller's lateral offset and speed from the lead's brake on, each town at its highest
+  stored lead speed.
 - Figure 7: speed along the route without a lead on snow (N3), each town and speed.
-- Figure 8: the following gap along the route under falling visibility (L1-L5), both towns
-  at their top speed, one panel per controller.
+- Figure 8: the following gap along the route under falling visibility (L1-L5), each town at
+  its highest stored speed, one panel per controller.
 
 Each figure uses the runs of one seed (the smallest stored) where it draws traces; a figure
 whose runs are not in the store is skipped, and its absence is reported.
@@ -79,6 +80,16 @@ def _find(
     return min(matches, key=lambda r: int(r["seed"])) if matches else None
 
 
+def _top_speed(records: list[dict[str, Any]], condition: str, town: str) -> float | None:
+    """The highest swept speed stored for a condition on a town (the paper draws its top)."""
+    speeds = [
+        float(r["swept_speed_kph"])
+        for r in records
+        if r["condition"] == condition and r["town"] == town
+    ]
+    return max(speeds) if speeds else None
+
+
 def _progress_pct(record: dict[str, Any], s_m: np.ndarray) -> np.ndarray:
     start, end = float(record["route_start_s_m"]), float(record["route_end_s_m"])
     return 100.0 * (s_m - start) / (end - start)
@@ -144,7 +155,11 @@ def figure6_trajectories(
     """Trajectories under snow in lead braking, straightened along the lane: the lateral
     offset (top) and the speed (bottom) against the distance from where the lead brakes."""
     plt = _pyplot()
-    panels = [(town, max(speeds)) for town, speeds in TOWN_SPEEDS_KPH.items()]
+    panels = [
+        (town, speed)
+        for town in TOWN_SPEEDS_KPH
+        if (speed := _top_speed(records, "C3", town)) is not None
+    ]
     found = {
         (town, c): _find(records, "C3", c, town, speed)
         for town, speed in panels
@@ -152,7 +167,9 @@ def figure6_trajectories(
     }
     if not any(found.values()):
         return []
-    figure, axes = plt.subplots(2, len(panels), figsize=(12, 6.5), sharex="col", squeeze=False)
+    figure, axes = plt.subplots(
+        2, len(panels), figsize=(6 * len(panels), 6.5), sharex="col", squeeze=False
+    )
     for column, (town, speed) in enumerate(panels):
         offset_axis, speed_axis = axes[0, column], axes[1, column]
         width = None
@@ -266,8 +283,10 @@ def figure8_following_gap(
     speed, a panel per controller, a line per condition."""
     plt = _pyplot()
     written: list[Path] = []
-    for town, speeds in TOWN_SPEEDS_KPH.items():
-        speed = max(speeds)
+    for town in TOWN_SPEEDS_KPH:
+        speed = _top_speed(records, "L1", town)
+        if speed is None:
+            continue
         controllers = LEAD_BRAKING_CONTROLLERS
         figure, axes = plt.subplots(
             1, len(controllers), figsize=(4.0 * len(controllers), 3.4), sharey=True

@@ -1,0 +1,211 @@
+"""The result store loses nothing: whole records, no duplicates, resumable, version-checked."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import duckdb
+import pytest
+
+from vlm_case.config import VlmCaseConfig
+from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run, plan_user_scenarios
+from vlm_case.experiments.scenario_file import load_scenarios
+from vlm_case.experiments.store import DB_FILE, LOGS_DIR, ResultStore, StoreError
+from vlm_case.experiments.sweep import run_sweep
+
+
+@pytest.fixture(scope="module")
+def record(tmp_path_factory: pytest.TempPathFactory, short_route_csv: Path) -> RunRecord:
+    """One finished run (pure pursuit on the short course)."""
+    from dataclasses import replace
+
+    path = tmp_path_factory.mktemp("scenario") / "s.yaml"
+    path.write_text(
+        f"scenarios:\n  - id: short\n    route: {{csv: {short_route_csv}}}\n"
+        "    condition: N1\n    target_speed_kph: 40\n",
+        encoding="utf-8",
+    )
+    default = VlmCaseConfig()
+    config = replace(default, context=replace(default.context, backend="oracle"))
+    (spec,) = plan_user_scenarios(load_scenarios(path), ("pure-pursuit",), (0,), config)
+    result = execute_run(spec)
+    assert isinstance(result, RunRecord)
+    return result
+
+
+def test_a_record_round_trips(tmp_path: Path, record: RunRecord) -> None:
+    with ResultStore(tmp_path / "store") as store:
+        assert store.add(record)
+        assert not store.add(record)  # stored once
+        assert len(store) == 1
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        (stored,) = store.records()
+        assert stored["key"] == record.key
+        assert stored["outcome"] == record.summary["outcome"]
+        assert stored["timings"] == record.timings
+        log = store.log(record.key)
+        assert len(log["s_m"]) > 100
+        assert store.config_yaml(record.key) == record.config_yaml
+        assert store.records({"nothing"}) == []
+
+
+def test_a_log_that_is_not_the_recorded_one_is_refused(tmp_path: Path, record: RunRecord) -> None:
+    with ResultStore(tmp_path / "store") as store:
+        store.add(record)
+    log = tmp_path / "store" / LOGS_DIR / f"{record.key}.parquet"
+    log.write_bytes(log.read_bytes()[:-10])
+    with (
+        ResultStore(tmp_path / "store", read_only=True) as store,
+        pytest.raises(StoreError, match="digest differs"),
+    ):
+        store.log(record.key)
+    log.unlink()
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        with pytest.raises(StoreError, match="missing"):
+            store.log(record.key)
+        with pytest.raises(StoreError, match="no run"):
+            store.log("0" * 24)
+
+
+def test_a_store_of_another_version_is_refused(tmp_path: Path, record: RunRecord) -> None:
+    with ResultStore(tmp_path / "store") as store:
+        store.add(record)
+    database = duckdb.connect(str(tmp_path / "store" / DB_FILE))
+    database.execute("UPDATE meta SET value = '0' WHERE name = 'schema_version'")
+    database.close()
+    with pytest.raises(StoreError, match=r"schema version 0.*reads version 1"):
+        ResultStore(tmp_path / "store")
+
+
+def test_what_is_not_a_store_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x", encoding="utf-8")
+    with pytest.raises(StoreError, match="is a file"):
+        ResultStore(tmp_path / "file")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "notes.txt").write_text("mine", encoding="utf-8")
+    with pytest.raises(StoreError, match="not a vlm-case store"):
+        ResultStore(tmp_path / "folder")
+    assert (tmp_path / "folder" / "notes.txt").read_text(encoding="utf-8") == "mine"
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / DB_FILE).write_bytes(b"not a database at all" * 100)
+    with pytest.raises(StoreError):
+        ResultStore(tmp_path / "bad")
+    with pytest.raises(StoreError, match=f"no {DB_FILE}"):
+        ResultStore(tmp_path / "new", read_only=True)
+
+
+def test_a_second_writer_is_told(tmp_path: Path) -> None:
+    with ResultStore(tmp_path / "store"):
+        code = (
+            "import sys\nfrom vlm_case.experiments.store import ResultStore, StoreError\n"
+            f"try:\n    ResultStore({str(tmp_path / 'store')!r})\n"
+            "except StoreError as e:\n    print(e); sys.exit(3)\n"
+        )
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 3, out.stderr
+    assert "another process" in out.stdout
+
+
+def test_an_orphan_log_is_ignored_and_replaced(tmp_path: Path, record: RunRecord) -> None:
+    logs = tmp_path / "store" / LOGS_DIR
+    with ResultStore(tmp_path / "store") as store:
+        (logs / f"{record.key}.parquet").write_bytes(b"half a log")  # a killed writer's
+        (logs / ".x.tmp").write_bytes(b"temporary")
+        assert store.orphan_logs() == [logs / f"{record.key}.parquet"]
+        assert store.keys() == set()
+        store.add(record)
+        assert store.log(record.key)["s_m"].size > 0
+    with ResultStore(tmp_path / "store"):
+        assert not list(logs.glob(".*.tmp"))
+
+
+def _sweep_command(scenarios: Path, store: Path) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "vlm_case",
+        "experiment",
+        "run",
+        "--scenarios",
+        str(scenarios),
+        "--controllers",
+        "pure-pursuit",
+        "--seeds",
+        "0",
+        "1",
+        "2",
+        "3",
+        "4",
+        "5",
+        "--context",
+        "oracle",
+        "--workers",
+        "1",
+        "--store",
+        str(store),
+        "--json",
+    ]
+
+
+def test_a_killed_sweep_loses_only_runs_in_flight_and_resumes(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    store = tmp_path / "store"
+    command = _sweep_command(scenario_file, store)
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120.0
+    logs = store / LOGS_DIR
+    while time.monotonic() < deadline and process.poll() is None:
+        if logs.is_dir() and len(list(logs.glob("*.parquet"))) >= 3:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the sweep finished before it could be killed"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    with ResultStore(store) as opened:
+        kept = opened.records()
+        assert 2 <= len(kept) < 12
+        for run in kept:  # every record is whole: its log is there and is its own
+            assert opened.log(run["key"])["s_m"].size > 0
+    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["planned"] == 12
+    assert report["skipped"] == len(kept)
+    assert report["executed"] == 12 - len(kept)
+    with ResultStore(store, read_only=True) as opened:
+        keys = [run["key"] for run in opened.records()]
+        assert len(keys) == len(set(keys)) == 12
+        assert not opened.orphan_logs()
+    again = subprocess.run(command, capture_output=True, text=True, check=True)
+    assert json.loads(again.stdout.strip().splitlines()[-1])["executed"] == 0
+
+
+def test_a_run_that_raises_is_reported_not_stored(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vlm_case.experiments.runs as runs
+
+    def broken(spec: RunSpec) -> RunRecord:
+        raise RuntimeError(f"solver library missing for {spec.controller}")
+
+    monkeypatch.setattr(runs, "_execute", broken)
+    from dataclasses import replace
+
+    from vlm_case.experiments.catalogue import paper_spec
+
+    config = VlmCaseConfig()
+    config = replace(config, context=replace(config.context, backend="oracle"))
+    plan = runs.plan_runs([paper_spec("town03", "N1", 40.0)], ("pure-pursuit",), (0,), config)
+    summary = run_sweep(plan, tmp_path / "store", workers=1, progress=False)
+    assert summary.executed == 0
+    assert [failure.error for failure in summary.errors] == [
+        "RuntimeError: solver library missing for pure-pursuit"
+    ]
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        assert len(store) == 0
