@@ -11,7 +11,7 @@ help:
 	@echo "lint      ruff check, ruff format --check, mypy"
 	@echo "smoke     the demo end to end"
 	@echo "bench     run the benchmarks (they print their figures)"
-	@echo "reproduce the paper's experiments (not yet available: comes with the experiments issue)"
+	@echo "reproduce the paper's closed-loop evidence into reproduce/ (QUICK=1: the subset)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -35,11 +35,10 @@ bench: $(BIN)/python
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_episode.py
 	$(BIN)/python benchmarks/bench_mpc.py
+	$(BIN)/python benchmarks/bench_sweep.py
 
-reproduce:
-	@echo "vlm-case reproduce (all 66 scenarios x 3 runs) comes with the experiments issue;" >&2
-	@echo "until then drive single scenarios with vlm-case run." >&2
-	@exit 1
+reproduce: $(BIN)/python
+	$(BIN)/vlm-case reproduce $(if $(QUICK),--quick) --out reproduce
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis build dist src/*.egg-info

@@ -92,8 +92,12 @@ def plan_runs(
     """Every (scenario, controller, seed) over one resolved configuration.
 
     Raises:
-        InvalidInputError: a scenario asks a speed beyond the vehicle's top speed.
+        InvalidInputError: a negative seed, or a scenario that asks a speed beyond the
+            vehicle's top speed.
     """
+    negative = [seed for seed in seeds if seed < 0]
+    if negative:
+        raise InvalidInputError(f"seeds: must be >= 0, got {negative[0]}")
     top = config.vehicle.top_speed_mps
     for spec in scenarios:
         lead = 0.0 if spec.lead is None else spec.lead.speed_mps
