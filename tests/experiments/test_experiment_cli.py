@@ -165,9 +165,13 @@ def test_reproduce_writes_the_report_and_resumes(
         "## Table 1: context inference",
         "## Where we differ from the paper, and why",
         "## Where the run time goes",
+        "## The paper's findings against our runs",
         "## Configuration",
     ):
         assert heading in report
+    # The findings table counts our runs: the one CASE run, and no no-lead runs at all.
+    assert "| VLM-CASE-MPC succeeds in every run of every group | 198/198 | 1/1 succeed |" in report
+    assert "no runs in this report" in report
     assert "vlm-case classifier" in report  # Table 1 scored the embedded model
     assert (out / "tables" / "table1_context.tex").is_file()
     assert (out / "figures" / "figure5_lead_brake_outcomes.png").is_file()

@@ -79,8 +79,25 @@ def test_a_store_of_another_version_is_refused(tmp_path: Path, record: RunRecord
     database = duckdb.connect(str(tmp_path / "store" / DB_FILE))
     database.execute("UPDATE meta SET value = '0' WHERE name = 'schema_version'")
     database.close()
-    with pytest.raises(StoreError, match=r"schema version 0.*reads version 1"):
+    with pytest.raises(StoreError, match=r"schema version 0.*reads version 2.*no migration"):
         ResultStore(tmp_path / "store")
+
+
+def test_a_version_1_store_is_migrated(tmp_path: Path, record: RunRecord) -> None:
+    with ResultStore(tmp_path / "store") as store:
+        store.add(record)
+    database = duckdb.connect(str(tmp_path / "store" / DB_FILE))
+    database.execute("DROP TABLE sweeps")  # what version 1 wrote
+    database.execute("UPDATE meta SET value = '1' WHERE name = 'schema_version'")
+    database.close()
+    with pytest.raises(StoreError, match="open it once for writing"):
+        ResultStore(tmp_path / "store", read_only=True)
+    with ResultStore(tmp_path / "store") as store:
+        assert store.keys() == {record.key}  # its runs are kept
+        assert store.sweeps() == []
+        assert store.log(record.key)["s_m"].size > 0
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        assert len(store) == 1
 
 
 def test_what_is_not_a_store_is_refused(tmp_path: Path) -> None:
@@ -204,6 +221,9 @@ def test_a_run_that_raises_is_reported_not_stored(
     plan = runs.plan_runs([paper_spec("town03", "N1", 40.0)], ("pure-pursuit",), (0,), config)
     summary = run_sweep(plan, tmp_path / "store", workers=1, progress=False)
     assert summary.executed == 0
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        (history,) = store.sweeps()
+    assert (history["planned"], history["executed"], history["errors"]) == (1, 0, 1)
     assert [failure.error for failure in summary.errors] == [
         "RuntimeError: solver library missing for pure-pursuit"
     ]

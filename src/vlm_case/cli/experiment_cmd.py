@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,10 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
         help="local processes (default) or Ray (the ray extra)",
     )
     parser.add_argument(
-        "--workers", type=int, default=2, help="worker processes or Ray CPUs (default 2)"
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes or Ray CPUs (default: this machine's cores)",
     )
     parser.add_argument(
         "--address", default=None, help="a Ray cluster to join (e.g. auto, or HOST:PORT)"

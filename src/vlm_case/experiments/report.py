@@ -14,6 +14,7 @@ import datetime
 import os
 import platform
 import subprocess
+from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -54,7 +55,7 @@ REASONS: dict[str, str] = {
         "lowest speed can go either way."
     ),
     "better": (
-        "The paper reports failures in these cells that our runs do not show. Our plant and "
+        "The paper reports more failures in these cells than our runs show. Our plant and "
         "our lead are not CARLA's, and where the paper's failures are few (one run of 18 is "
         "5.6 %) a different draw of seeds alone can remove them; the outcome counts below are "
         "ours."
@@ -184,6 +185,100 @@ def disagreement_sections(tables: list[Table], records: list[dict[str, Any]]) ->
     return "\n".join(lines) if lines else "Every cell agrees with the paper within its spread.\n"
 
 
+def _share(
+    records: list[dict[str, Any]], **match: tuple[str, ...]
+) -> tuple[int, int, Counter[str]]:
+    """(successes, runs, outcome counts) of the records whose fields are among those given."""
+    chosen = [r for r in records if all(r[k] in v for k, v in match.items())]
+    outcomes = Counter(str(r["outcome"]) for r in chosen)
+    return outcomes["success"], len(chosen), outcomes
+
+
+def claims_section(records: list[dict[str, Any]]) -> str:
+    """The paper's findings, each beside what our runs show (cells without runs say so)."""
+    braking = ("C1", "C2", "C3")
+    rows: list[tuple[str, str, str]] = []
+
+    def add(claim: str, paper: str, **match: tuple[str, ...]) -> None:
+        successes, runs, outcomes = _share(records, **match)
+        if not runs:
+            rows.append((claim, paper, "no runs in this report"))
+            return
+        ours = f"{successes}/{runs} succeed"
+        failed = {k: v for k, v in outcomes.items() if k != "success"}
+        if failed:
+            ours += " (" + _outcomes_text(failed) + ")"
+        rows.append((claim, paper, ours))
+
+    add("VLM-CASE-MPC succeeds in every run of every group", "198/198", controller=("case-mpc",))
+    add(
+        "Base MPC leaves the lane on snow without a lead",
+        "6/18 succeed, at the lowest speeds",
+        controller=("base-mpc",),
+        condition=("N3",),
+    )
+    add(
+        "Fixed-Envelope MPC leaves the lane on snow without a lead",
+        "6/18 succeed, at the lowest speeds",
+        controller=("fixed-envelope-mpc",),
+        condition=("N3",),
+    )
+    add(
+        "Base MPC keeps no following margin in lead braking",
+        "28/54 succeed (C2 50 %, C3 5.6 %: unsafe stops and lane departures)",
+        controller=("base-mpc",),
+        condition=braking,
+    )
+    add(
+        "VLM-MPC follows safely but slides on low friction in lead braking",
+        "41/54 succeed (4 heading errors on C2, 9 lane departures on C3)",
+        controller=("vlm-mpc",),
+        condition=braking,
+    )
+    add(
+        "Fixed-Envelope MPC rarely fails behind the lead, slides on snow",
+        "44/54 succeed (C3 50 %)",
+        controller=("fixed-envelope-mpc",),
+        condition=braking,
+    )
+    add(
+        "Friction-only adaptation clears the snow condition",
+        "18/18 on C3",
+        controller=("friction-only-mpc",),
+        condition=("C3",),
+    )
+    add(
+        "Visibility-only adaptation clears the wet night condition",
+        "18/18 on C2",
+        controller=("visibility-only-mpc",),
+        condition=("C2",),
+    )
+    add(
+        "Every controller completes constant-lead following",
+        "360/360",
+        condition=("L1", "L2", "L3", "L4", "L5"),
+    )
+    gaps = {
+        condition: [
+            float(r["mean_gap_m"])
+            for r in records
+            if r["controller"] == "case-mpc"
+            and r["condition"] == condition
+            and r["outcome"] == "success"
+            and r.get("mean_gap_m") is not None
+        ]
+        for condition in ("L1", "L5")
+    }
+    if all(gaps.values()):
+        ours = " -> ".join(f"{sum(v) / len(v):.1f} m" for v in gaps.values())
+    else:
+        ours = "no runs in this report"
+    rows.append(("VLM-CASE-MPC's mean gap widens from L1 to L5", "24.0 -> 47.6 m", ours))
+    lines = ["| The paper finds | The paper | Our runs |", "| --- | --- | --- |"]
+    lines += [f"| {claim} | {paper} | {ours} |" for claim, paper, ours in rows]
+    return "\n".join(lines) + "\n"
+
+
 def _success_overview(records: list[dict[str, Any]]) -> str:
     order = list(CONTROLLER_LABELS)
     counts: dict[tuple[str, str], list[int]] = {}
@@ -203,6 +298,22 @@ def _success_overview(records: list[dict[str, Any]]) -> str:
         name = CONTROLLER_LABELS.get(controller, controller)
         lines.append(f"| {group} | {name} | {runs} | {100.0 * successes / runs:.1f} |")
     return "\n".join(lines)
+
+
+def _history(sweeps: list[dict[str, Any]]) -> str:
+    lines = [
+        "| Finished (UTC) | Planned | Already stored | Ran | Errors | Wall (s) | Run time (s) "
+        "| Executor | Workers | Machine |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- |",
+    ]
+    for sweep in sweeps:
+        lines.append(
+            f"| {sweep['finished_at']:%Y-%m-%d %H:%M} | {sweep['planned']} | {sweep['skipped']} "
+            f"| {sweep['executed']} | {sweep['errors']} | {sweep['wall_s']:.1f} "
+            f"| {sweep['run_wall_s']:.1f} | {sweep['executor']} | {sweep['workers']} "
+            f"| {sweep['machine']} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def write_report(
@@ -249,6 +360,9 @@ def write_report(
             if quick
             else []
         ),
+        "## The sweeps that wrote the store",
+        "",
+        _history(result.history),
         "## Where the run time goes",
         "",
         f"Over the {len(records)} stored runs of this report, {timing['wall_s']:.1f} s of run "
@@ -257,6 +371,9 @@ def write_report(
         f"{share['controller_s']:.1f} %, the rest the plant, the context and the loop), "
         f"encoding the log {share['encode_s']:.1f} %.",
         "",
+        "## The paper's findings against our runs",
+        "",
+        claims_section(records),
         "## Success by group and controller",
         "",
         _success_overview(records),

@@ -75,6 +75,7 @@ class ReproduceResult:
     perception: list[PerceptionRow]
     perception_note: str
     wall_s: float
+    history: list[dict[str, Any]]
 
 
 def reproduce(
@@ -101,6 +102,7 @@ def reproduce(
         records = store.records(keys)
         tables = write_tables(records, out / "tables")
         figures = write_figures(store, records, out / "figures", config.vehicle.width_m)
+        history = store.sweeps()
     rows = published_rows()
     frames = QUICK_PERCEPTION_FRAMES if quick else FULL_PERCEPTION_FRAMES
     try:
@@ -125,6 +127,7 @@ def reproduce(
         perception=rows,
         perception_note=note,
         wall_s=time.perf_counter() - start,
+        history=history,
     )
     write_report(result, records, config, quick=quick, command=command)
     return result

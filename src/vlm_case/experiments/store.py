@@ -2,7 +2,8 @@
 
 Layout of a store folder::
 
-    STORE/store.duckdb        table runs (one row per run, keyed by its RunSpec key), table meta
+    STORE/store.duckdb        tables runs (one row per run, keyed by its RunSpec key), sweeps
+                              (one row per finished sweep) and meta (the schema version)
     STORE/logs/KEY.parquet    each run's per-step log
 
 What it guarantees:
@@ -13,9 +14,12 @@ What it guarantees:
   file without a row (ignored, and replaced when the run is redone), never a row without its
   log or a half-written one.
 - **No duplicates.** The key is the primary key; a run already stored is skipped.
-- **No misreading.** The store records its schema version; a store of another version is
-  refused with a message saying so (there is no older version to migrate from yet: version
-  1 is the first). A log whose digest or run id disagrees with its row is refused.
+- **No misreading.** The store records its schema version. A store of an older version with
+  a migration (:data:`MIGRATIONS`) is migrated when opened for writing, one transaction per
+  step; any other version is refused with a message saying so. A log whose digest or run id
+  disagrees with its row is refused.
+- **Its history.** Each finished sweep adds a row to ``sweeps``: what it planned, skipped and
+  ran, its wall time, executor, workers and machine.
 - **One writer.** DuckDB locks the database file; a second process writing the same store
   gets a clear error instead of a corrupt file.
 """
@@ -35,8 +39,24 @@ from vlm_case.experiments.runs import RunRecord
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.validation import ConfigError
 
-STORE_SCHEMA_VERSION = 1
-"""Version of the store's layout and tables."""
+STORE_SCHEMA_VERSION = 2
+"""Version of the store's layout and tables (2 added the ``sweeps`` table)."""
+
+_SWEEP_COLUMNS = (
+    "started_at TIMESTAMP NOT NULL, finished_at TIMESTAMP NOT NULL, planned INTEGER NOT NULL, "
+    "skipped INTEGER NOT NULL, executed INTEGER NOT NULL, errors INTEGER NOT NULL, "
+    "wall_s DOUBLE NOT NULL, run_wall_s DOUBLE NOT NULL, executor VARCHAR NOT NULL, "
+    "workers INTEGER NOT NULL, machine VARCHAR NOT NULL, vlm_case_version VARCHAR NOT NULL"
+)
+
+
+def _migrate_1_to_2(database: Any) -> None:
+    """Version 1 had no sweep history: add the empty ``sweeps`` table."""
+    database.execute(f"CREATE TABLE sweeps ({_SWEEP_COLUMNS})")
+
+
+MIGRATIONS: dict[int, Any] = {1: _migrate_1_to_2}
+"""Schema version -> the step that brings a store of that version to the next."""
 
 DB_FILE = "store.duckdb"
 LOGS_DIR = "logs"
@@ -138,6 +158,7 @@ class ResultStore:
             self._db.execute("BEGIN TRANSACTION")
             self._db.execute("CREATE TABLE meta (name VARCHAR PRIMARY KEY, value VARCHAR)")
             self._db.execute(f"CREATE TABLE runs ({columns})")
+            self._db.execute(f"CREATE TABLE sweeps ({_SWEEP_COLUMNS})")
             self._db.executemany(
                 "INSERT INTO meta VALUES (?, ?)",
                 [["schema_version", str(STORE_SCHEMA_VERSION)], ["created_by", __version__]],
@@ -147,13 +168,32 @@ class ResultStore:
         if not {"meta", "runs"} <= tables:
             raise StoreError(f"{self.path / DB_FILE}: not a vlm-case store (no runs/meta tables)")
         meta = dict(self._db.execute("SELECT name, value FROM meta").fetchall())
-        version = meta.get("schema_version")
+        version = meta.get("schema_version", "")
+        if version.isdigit() and int(version) in MIGRATIONS and not read_only:
+            self._migrate(int(version))
+            return
         if version != str(STORE_SCHEMA_VERSION):
             raise StoreError(
-                f"{self.path}: store schema version {version} (written by vlm-case "
+                f"{self.path}: store schema version {version or '?'} (written by vlm-case "
                 f"{meta.get('created_by', '?')}); this vlm-case reads version "
-                f"{STORE_SCHEMA_VERSION} and has no migration from it: sweep into a new store"
+                f"{STORE_SCHEMA_VERSION}"
+                + (
+                    " (open it once for writing to migrate it)"
+                    if version.isdigit() and int(version) in MIGRATIONS
+                    else " and has no migration from it: sweep into a new store"
+                )
             )
+
+    def _migrate(self, version: int) -> None:
+        """Bring a store of an older schema version to this one, one step per transaction."""
+        while version < STORE_SCHEMA_VERSION:
+            self._db.execute("BEGIN TRANSACTION")
+            MIGRATIONS[version](self._db)
+            version += 1
+            self._db.execute(
+                "UPDATE meta SET value = ? WHERE name = 'schema_version'", [str(version)]
+            )
+            self._db.execute("COMMIT")
 
     def close(self) -> None:
         """Close the database (committed records are on disk already)."""
@@ -205,6 +245,23 @@ class ResultStore:
             f"INSERT OR IGNORE INTO runs ({', '.join(_NAMES)}) VALUES ({placeholders})", row
         )
         return True
+
+    def add_sweep(self, sweep: dict[str, Any]) -> None:
+        """Record a finished sweep (what it planned, ran and how long it took)."""
+        names = (
+            "started_at, finished_at, planned, skipped, executed, errors, wall_s, run_wall_s, "
+            "executor, workers, machine, vlm_case_version"
+        )
+        values = [sweep[name.strip()] for name in names.split(",")]
+        self._db.execute(
+            f"INSERT INTO sweeps ({names}) VALUES ({', '.join('?' for _ in values)})", values
+        )
+
+    def sweeps(self) -> list[dict[str, Any]]:
+        """The sweeps that wrote this store, oldest first."""
+        cursor = self._db.execute("SELECT * FROM sweeps ORDER BY started_at")
+        names = [column[0] for column in cursor.description]
+        return [dict(zip(names, row, strict=True)) for row in cursor.fetchall()]
 
     def records(self, keys: set[str] | None = None) -> list[dict[str, Any]]:
         """Stored runs' summaries (each with its ``key`` and ``timings``), in key order.

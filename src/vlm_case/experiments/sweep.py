@@ -1,17 +1,22 @@
 """A sweep: the planned runs that a store does not hold yet, executed and stored as each finishes.
 
 Rerunning the same sweep skips every run already stored and completes the rest; a sweep
-killed mid-way loses at most the runs in flight (see :mod:`vlm_case.experiments.store`).
+killed mid-way loses at most the runs in flight (see :mod:`vlm_case.experiments.store`). A
+finished sweep is recorded in the store's history.
 A run that raises is reported and not stored, so the next sweep tries it again.
 """
 
 from __future__ import annotations
 
+import datetime
+import os
+import platform
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vlm_case import __version__
 from vlm_case.experiments.executors import ExecutorKind, execute
 from vlm_case.experiments.runs import RunFailure, RunSpec
 from vlm_case.experiments.store import ResultStore
@@ -112,6 +117,7 @@ def run_sweep(
         progress: show a progress bar (default: when stderr is a terminal).
     """
     start = time.perf_counter()
+    started_at = datetime.datetime.now(datetime.UTC).replace(tzinfo=None)
     planned = distinct(runs)
     with ResultStore(store_path) as store:
         stored = store.keys()
@@ -133,6 +139,23 @@ def run_sweep(
                 bar.step(unsuccessful, len(errors))
         finally:
             bar.close()
+        wall = time.perf_counter() - start
+        store.add_sweep(
+            {
+                "started_at": started_at,
+                "finished_at": datetime.datetime.now(datetime.UTC).replace(tzinfo=None),
+                "planned": len(planned),
+                "skipped": len(planned) - len(todo),
+                "executed": executed,
+                "errors": len(errors),
+                "wall_s": wall,
+                "run_wall_s": run_wall,
+                "executor": str(executor),
+                "workers": workers,
+                "machine": f"{platform.platform()}, {os.cpu_count()} CPUs",
+                "vlm_case_version": __version__,
+            }
+        )
     return SweepSummary(
         store=Path(store_path),
         planned=len(planned),
@@ -140,6 +163,6 @@ def run_sweep(
         executed=executed,
         unsuccessful=unsuccessful,
         errors=errors,
-        wall_s=time.perf_counter() - start,
+        wall_s=wall,
         run_wall_s=run_wall,
     )
