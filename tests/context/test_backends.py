@@ -27,7 +27,7 @@ def _request(frame_id: int, image: object = None) -> ContextRequest:
 
 
 def test_an_unknown_backend_is_refused_with_the_known_names() -> None:
-    with pytest.raises(ConfigError, match="known: classifier, oracle, surrogate"):
+    with pytest.raises(ConfigError, match="known: classifier, openai, oracle, surrogate"):
         ContextConfig(backend="gpt")
     config = ContextConfig()
     object.__setattr__(config, "backend", "gpt")  # past the config's own check

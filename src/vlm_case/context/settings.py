@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 from vlm_case.validation import (
@@ -85,6 +86,64 @@ class SurrogateConfig:
         require_non_negative("latency_min_s", self.latency_min_s)
 
 
+class StructuredOutput(enum.StrEnum):
+    """How a server is asked to keep to the answer's JSON schema."""
+
+    JSON_SCHEMA = "json_schema"  # response_format with the schema (vLLM, OpenAI)
+    OLLAMA_FORMAT = "ollama_format"  # Ollama's format field
+    NONE = "none"  # free text, checked by the parser alone
+
+
+@dataclass(frozen=True, slots=True)
+class OpenAIServerConfig:
+    """The ``openai`` backend: a VLM behind an OpenAI-compatible chat-completions server.
+
+    Attributes:
+        base_url: the server's API root (vLLM's default ``http://127.0.0.1:8000/v1``).
+        model: the served model's name (a vLLM LoRA module's name selects the adapter).
+        api_key_env: the environment variable holding the API key (the key itself is never
+            in the configuration; without it "EMPTY" is sent, which vLLM accepts).
+        timeout_s: one request's time limit.
+        max_retries: retries after a timeout, connection error, rate limit or 5xx.
+        retry_backoff_s: the first retry's wait, doubled for each later one.
+        structured_output: how the schema is asked for.
+        image_size: (width, height) of the frames sent; image tokens dominate a VLM's time.
+        max_tokens: the answer's token cap.
+        latency_s: the latency charged on the simulator clock (the paper's VLM: 1.24 s).
+    """
+
+    base_url: str = "http://127.0.0.1:8000/v1"
+    model: str = "qwen3-vl-8b"
+    api_key_env: str = "OPENAI_API_KEY"
+    timeout_s: float = 10.0
+    max_retries: int = 2
+    retry_backoff_s: float = 0.5
+    structured_output: StructuredOutput = StructuredOutput.JSON_SCHEMA
+    image_size: tuple[int, int] = (1280, 720)
+    max_tokens: int = 96
+    latency_s: float = 1.24
+
+    def __post_init__(self) -> None:
+        if not self.base_url.startswith(("http://", "https://")):
+            raise ConfigError(f"base_url: expected http(s)://..., got {self.base_url!r}")
+        if not self.model:
+            raise ConfigError("model: must not be empty")
+        if not self.api_key_env.replace("_", "").isalnum():
+            raise ConfigError(f"api_key_env: {self.api_key_env!r} is not a variable name")
+        require_positive("timeout_s", self.timeout_s)
+        require_non_negative("retry_backoff_s", self.retry_backoff_s)
+        require_non_negative("latency_s", self.latency_s)
+        if isinstance(self.max_retries, bool) or not 0 <= self.max_retries <= 10:
+            raise ConfigError(f"max_retries: expected 0..10, got {self.max_retries!r}")
+        if not 1 <= self.max_tokens <= 4096:
+            raise ConfigError(f"max_tokens: expected 1..4096, got {self.max_tokens!r}")
+        width, height = self.image_size
+        if not (16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ConfigError(f"image_size: expected 16..4096 pixels a side, got {self.image_size}")
+        if not isinstance(self.structured_output, StructuredOutput):
+            raise ConfigError(f"structured_output: {self.structured_output!r} is not known")
+
+
 @dataclass(frozen=True, slots=True)
 class ContextConfig:
     """Where the context comes from, and how it reaches the controller (SPEC §7).
@@ -107,6 +166,7 @@ class ContextConfig:
         safeguard: the safeguard on the answers.
         surrogate: the surrogate's accuracies and latency.
         classifier_weights: a classifier weights file; None for the one shipped.
+        openai: the ``openai`` backend's server and request settings.
     """
 
     backend: str = "classifier"
@@ -119,6 +179,7 @@ class ContextConfig:
     safeguard: SafeguardConfig = field(default_factory=SafeguardConfig)
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     classifier_weights: str | None = None
+    openai: OpenAIServerConfig = field(default_factory=OpenAIServerConfig)
 
     def __post_init__(self) -> None:
         from vlm_case.context.backends import BACKENDS  # the registry imports this module

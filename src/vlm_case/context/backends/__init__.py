@@ -1,9 +1,9 @@
 """Context backends behind one protocol, built by name; optional ones imported on demand.
 
 ``oracle`` (the simulator's truth), ``surrogate`` (a VLM's measured errors and latency) and
-``classifier`` (the embedded default, NumPy only) come with the package; the VLM backends of
-later issues plug in the same way. :func:`make_backend` names the extra to install when a
-backend's dependency is missing.
+``classifier`` (the embedded default, NumPy only) come with the package; ``openai`` asks a VLM
+behind any OpenAI-compatible server (the ``openai`` extra). :func:`make_backend` names the
+extra to install when a backend's dependency is missing.
 """
 
 from __future__ import annotations
@@ -41,10 +41,18 @@ def _classifier(config: ContextConfig, seed: int) -> ContextBackend:
     return ClassifierBackend.load(config.classifier_weights, config.classifier_latency_s)
 
 
+def _openai(config: ContextConfig, seed: int) -> ContextBackend:
+    from vlm_case.context.backends.openai_server import OpenAIServerBackend
+
+    del seed
+    return OpenAIServerBackend(config.openai)
+
+
 BACKENDS: dict[str, Callable[[ContextConfig, int], ContextBackend]] = {
     "oracle": _oracle,
     "surrogate": _surrogate,
     "classifier": _classifier,
+    "openai": _openai,
 }
 """Known backends by name."""
 
