@@ -179,3 +179,21 @@ def test_reproduce_writes_the_report_and_resumes(
     again = _last_json(capsys)
     assert again["executed"] == 0
     assert again["skipped"] == 2
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [
+        (["--address", "auto"], "--address: only the ray executor"),
+        (["--workers", "0"], "--workers: must be >= 1"),
+        (["--seeds", "-1"], "seeds: must be >= 0"),
+    ],
+)
+def test_bad_sweep_settings_touch_no_store(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], named: str
+) -> None:
+    store = tmp_path / "store"
+    args = ["experiment", "run", "--group", "lead_brake", "--store", str(store), *extra]
+    assert main(args) == 2
+    assert named in capsys.readouterr().err
+    assert not store.exists()

@@ -13,7 +13,7 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends import BACKENDS
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.experiments.catalogue import PAPER_SEEDS, Group
-from vlm_case.experiments.executors import ExecutorKind
+from vlm_case.experiments.executors import ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
 from vlm_case.loop.controllers import CONTROLLERS, SOLVERS
 from vlm_case.validation import InvalidInputError
@@ -135,8 +135,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 
     if args.group is None and args.scenarios is None:
         raise InvalidInputError("give --group, --scenarios FILE, or both")
-    if args.workers < 1:
-        raise InvalidInputError(f"--workers: must be >= 1, got {args.workers}")
+    check_executor(args.executor, args.workers, args.address)
     resolved = sweep_config(config, args.context, args.solver)
     seeds = tuple(args.seeds)
     runs: list[RunSpec] = []

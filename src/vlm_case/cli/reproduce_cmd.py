@@ -10,7 +10,7 @@ from pathlib import Path
 from vlm_case.cli.experiment_cmd import add_sweep_arguments, sweep_config
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.config import VlmCaseConfig
-from vlm_case.validation import InvalidInputError
+from vlm_case.experiments.executors import check_executor
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -34,8 +34,7 @@ def reproduce_command(args: argparse.Namespace, config: VlmCaseConfig) -> Comman
     """Run, tabulate, draw and report (a rerun resumes from DIR/store)."""
     from vlm_case.experiments.reproduce import reproduce
 
-    if args.workers < 1:
-        raise InvalidInputError(f"--workers: must be >= 1, got {args.workers}")
+    check_executor(args.executor, args.workers, args.address)
     resolved = sweep_config(config, args.context, None)
     result = reproduce(
         args.out,

@@ -71,8 +71,6 @@ def _one_thread_children() -> Iterator[None]:
 
 def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
     """Execute ``runs`` on ``workers`` local processes (in this one when ``workers`` is 1)."""
-    if workers < 1:
-        raise InvalidInputError(f"--workers: must be >= 1, got {workers}")
     if workers == 1 or len(runs) <= 1:
         for spec in runs:
             yield spec, execute_run(spec)
@@ -146,6 +144,18 @@ def run_ray(runs: list[RunSpec], workers: int, address: str | None = None) -> It
             ray.shutdown()
 
 
+def check_executor(kind: ExecutorKind, workers: int, address: str | None) -> None:
+    """Refuse settings no executor can run with.
+
+    Raises:
+        InvalidInputError: fewer than one worker, or an address for the local executor.
+    """
+    if isinstance(workers, bool) or workers < 1:
+        raise InvalidInputError(f"--workers: must be >= 1, got {workers}")
+    if address is not None and kind is not ExecutorKind.RAY:
+        raise InvalidInputError("--address: only the ray executor joins a cluster")
+
+
 def execute(
     runs: list[RunSpec],
     kind: ExecutorKind = ExecutorKind.LOCAL,
@@ -154,8 +164,7 @@ def execute(
     address: str | None = None,
 ) -> Iterator[Outcome]:
     """Execute ``runs`` with the chosen executor, yielding each as it finishes."""
+    check_executor(kind, workers, address)
     if kind is ExecutorKind.RAY:
         return run_ray(runs, workers, address)
-    if address is not None:
-        raise InvalidInputError("--address: only the ray executor joins a cluster")
     return run_local(runs, workers)

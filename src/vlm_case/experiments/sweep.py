@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vlm_case import __version__
-from vlm_case.experiments.executors import ExecutorKind, execute
+from vlm_case.experiments.executors import ExecutorKind, check_executor, execute
 from vlm_case.experiments.runs import RunFailure, RunSpec
 from vlm_case.experiments.store import ResultStore
 
@@ -116,6 +116,7 @@ def run_sweep(
         address: a Ray cluster to join.
         progress: show a progress bar (default: when stderr is a terminal).
     """
+    check_executor(executor, workers, address)  # before the store is touched
     start = time.perf_counter()
     started_at = datetime.datetime.now(datetime.UTC).replace(tzinfo=None)
     planned = distinct(runs)
