@@ -13,6 +13,7 @@ PACKAGE_ROOT = Path(vlm_case.__file__).parent
 
 LAYERS: dict[str, int] = {
     "validation": 0,
+    "workers": 0,
     "codegen": 0,
     "context": 1,
     "envelope": 2,

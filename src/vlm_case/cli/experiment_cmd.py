@@ -15,6 +15,7 @@ from vlm_case.control.mpc.config import SolverKind
 from vlm_case.experiments.catalogue import PAPER_SEEDS, Group
 from vlm_case.experiments.executors import ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
+from vlm_case.experiments.store import ResultStore
 from vlm_case.loop.controllers import CONTROLLERS, SOLVERS
 from vlm_case.validation import InvalidInputError
 
@@ -168,7 +169,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     )
 
 
-def select_records(store_path: Path, context: str | None) -> list[dict[str, Any]]:
+def select_records(store: ResultStore, context: str | None) -> list[dict[str, Any]]:
     """The store's runs of this results version (of one context backend), one per run.
 
     Raises:
@@ -176,15 +177,13 @@ def select_records(store_path: Path, context: str | None) -> list[dict[str, Any]
             configurations) that the tables cannot tell apart.
     """
     from vlm_case.experiments.runs import RESULTS_VERSION
-    from vlm_case.experiments.store import ResultStore
 
-    with ResultStore(store_path, read_only=True) as store:
-        records = [
-            r
-            for r in store.records()
-            if r["results_version"] == RESULTS_VERSION
-            and (context is None or r["context_backend"] == context)
-        ]
+    records = [
+        r
+        for r in store.records()
+        if r["results_version"] == RESULTS_VERSION
+        and (context is None or r["context_backend"] == context)
+    ]
     seen: dict[tuple[object, ...], int] = {}
     for record in records:
         run = (record["scenario_id"], record["controller"], record["seed"])
@@ -193,7 +192,7 @@ def select_records(store_path: Path, context: str | None) -> list[dict[str, Any]
     if mixed:
         backends = sorted({str(r["context_backend"]) for r in records})
         raise InvalidInputError(
-            f"{store_path}: {len(mixed)} run(s) stored in several variants (e.g. "
+            f"{store.path}: {len(mixed)} run(s) stored in several variants (e.g. "
             f"{'/'.join(map(str, mixed[0]))}; context backends {', '.join(backends)}); "
             "choose one with --context, or tabulate a store of one sweep"
         )
@@ -205,7 +204,8 @@ def tables_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     from vlm_case.experiments.tables import to_markdown, write_tables
 
     del config
-    records = select_records(args.store, args.context)
+    with ResultStore(args.store, read_only=True) as store:
+        records = select_records(store, args.context)
     tables = write_tables(records, args.out)
     text = "\n".join(to_markdown(table, beside=True) for table in tables)
     return CommandResult(
@@ -222,10 +222,9 @@ def tables_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
 def figures_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw Figures 5-8 from a store."""
     from vlm_case.experiments.figures import write_figures
-    from vlm_case.experiments.store import ResultStore
 
-    records = select_records(args.store, args.context)
     with ResultStore(args.store, read_only=True) as store:
+        records = select_records(store, args.context)
         figures = write_figures(store, records, args.out, config.vehicle.width_m)
     files = [str(p) for paths in figures.values() for p in paths]
     missing = [name for name, paths in figures.items() if not paths]

@@ -12,13 +12,12 @@ from vlm_case.validation import read_text_file
 
 
 def _lanes(text: str) -> list[tuple[int, int]]:
+    from vlm_case.sim.opendrive import parse_lane_sequence
+
     try:
-        pairs = [item.split(":") for item in text.split(",") if item.strip()]
-        return [(int(road), int(lane)) for road, lane in pairs]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected ROAD:LANE pairs separated by commas, e.g. 76:3,723:3"
-        ) from None
+        return parse_lane_sequence(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

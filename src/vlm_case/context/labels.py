@@ -94,3 +94,13 @@ FIELD_TYPES: dict[str, type[enum.StrEnum]] = {
     "illumination_assistance": IlluminationAssistance,
 }
 """The four context fields in the order of the output schema, with their label types."""
+
+
+ALL_CONTEXTS: tuple[SceneContext, ...] = tuple(
+    SceneContext(surface, weather, time, light)
+    for surface in RoadSurface
+    for weather in Weather
+    for time in TimeOfDay
+    for light in IlluminationAssistance
+)
+"""Every combination of the four fields' labels (consistent with the camera or not)."""

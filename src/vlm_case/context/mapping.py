@@ -13,11 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vlm_case.context.labels import (
-    IlluminationAssistance,
+    ALL_CONTEXTS,
     RoadSurface,
     SceneContext,
     TimeOfDay,
-    Weather,
 )
 from vlm_case.validation import ConfigError, require_in_range
 
@@ -154,14 +153,7 @@ def to_parameters(context: SceneContext, config: MappingConfig | None = None) ->
 def most_conservative_parameters(config: MappingConfig | None = None) -> EnvelopeParameters:
     """The smallest mu and o_f any context can map to (the runner's fallback before an answer)."""
     tables = config if config is not None else MappingConfig()
-    contexts = [
-        SceneContext(surface, weather, time, light)
-        for surface in RoadSurface
-        for weather in Weather
-        for time in TimeOfDay
-        for light in IlluminationAssistance
-    ]
-    thetas = [to_parameters(context, tables) for context in contexts]
+    thetas = [to_parameters(context, tables) for context in ALL_CONTEXTS]
     return EnvelopeParameters(
         friction_coeff=min(theta.friction_coeff for theta in thetas),
         observability=min(theta.observability for theta in thetas),

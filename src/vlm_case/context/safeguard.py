@@ -25,11 +25,8 @@ import enum
 from dataclasses import dataclass, replace
 
 from vlm_case.context.labels import (
-    IlluminationAssistance,
-    RoadSurface,
+    ALL_CONTEXTS,
     SceneContext,
-    TimeOfDay,
-    Weather,
 )
 from vlm_case.context.mapping import MappingConfig, friction_coeff, observability
 from vlm_case.context.settings import SafeguardConfig
@@ -50,14 +47,7 @@ GROUP_FIELDS: dict[Group, tuple[str, ...]] = {
 
 def most_conservative_context(mapping: MappingConfig) -> SceneContext:
     """The context with the smallest mu and, among those, the smallest o_f."""
-    contexts = [
-        SceneContext(surface, weather, time, light)
-        for surface in RoadSurface
-        for weather in Weather
-        for time in TimeOfDay
-        for light in IlluminationAssistance
-    ]
-    return min(contexts, key=lambda c: (friction_coeff(c, mapping), observability(c, mapping)))
+    return min(ALL_CONTEXTS, key=lambda c: (friction_coeff(c, mapping), observability(c, mapping)))
 
 
 def _group_value(context: SceneContext, group: Group, mapping: MappingConfig) -> float:

@@ -9,11 +9,11 @@ which is the paper's 8,448 / 1,056 / 1,056.
 from __future__ import annotations
 
 import enum
-import itertools
 
 import numpy as np
 
 from vlm_case.context.labels import (
+    ALL_CONTEXTS,
     IlluminationAssistance,
     RoadSurface,
     SceneContext,
@@ -41,14 +41,7 @@ def _consistent(context: SceneContext) -> bool:
     return not (context.road_surface is RoadSurface.DRY and context.weather is Weather.HEAVY_RAIN)
 
 
-LABEL_GRID: tuple[SceneContext, ...] = tuple(
-    context
-    for context in (
-        SceneContext(*combo)
-        for combo in itertools.product(RoadSurface, Weather, TimeOfDay, IlluminationAssistance)
-    )
-    if _consistent(context)
-)
+LABEL_GRID: tuple[SceneContext, ...] = tuple(filter(_consistent, ALL_CONTEXTS))
 """The 32 joint labels, in a fixed order."""
 
 

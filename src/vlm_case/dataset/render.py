@@ -20,7 +20,6 @@ import json
 import multiprocessing
 import os
 import sys
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -35,6 +34,7 @@ from vlm_case.dataset.plan import FramePlan, plan_dataset, town_route
 from vlm_case.dataset.records import record_for, write_split
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.validation import InvalidInputError, json_safe
+from vlm_case.workers import exit_with_parent
 
 MANIFEST = "dataset.json"
 FORMAT = "vlm-case scene-context dataset"
@@ -56,25 +56,10 @@ class DatasetSummary:
 
 _renderer: Any = None
 
-PARENT_CHECK_S = 1.0
-"""How often a worker checks that the process that started it is still there."""
-
-
-def _exit_with_parent(parent_pid: int) -> None:
-    """Watch the parent from a daemon thread; end this worker as soon as it is gone."""
-
-    def watch() -> None:
-        while True:
-            time.sleep(PARENT_CHECK_S)
-            if os.getppid() != parent_pid:
-                os._exit(1)  # the pool's owner is gone: nobody will ever read our results
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
 
 def _start_worker(width: int, height: int, parent_pid: int) -> None:
     global _renderer
-    _exit_with_parent(parent_pid)
+    exit_with_parent(parent_pid)
     _renderer = Renderer(width, height)
 
 

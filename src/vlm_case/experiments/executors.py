@@ -20,19 +20,15 @@ import contextlib
 import enum
 import multiprocessing
 import os
-import threading
-import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
 from vlm_case.experiments.runs import RunFailure, RunRecord, RunSpec, execute_run
 from vlm_case.validation import InvalidInputError, UnavailableError
+from vlm_case.workers import exit_with_parent
 
 Outcome = tuple[RunSpec, RunRecord | RunFailure]
-
-PARENT_CHECK_S = 1.0
-"""How often a pool worker checks that the sweep that started it is still there."""
 
 
 class ExecutorKind(enum.StrEnum):
@@ -40,18 +36,6 @@ class ExecutorKind(enum.StrEnum):
 
     LOCAL = "local"
     RAY = "ray"
-
-
-def _watch_parent(parent_pid: int) -> None:
-    """End this worker once its parent is gone (a killed sweep leaves no idle workers)."""
-
-    def watch() -> None:
-        while True:
-            time.sleep(PARENT_CHECK_S)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 @contextlib.contextmanager
@@ -81,7 +65,7 @@ def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
         ProcessPoolExecutor(
             max_workers=min(workers, len(runs)),
             mp_context=context,
-            initializer=_watch_parent,
+            initializer=exit_with_parent,
             initargs=(os.getpid(),),
         ) as pool,
     ):

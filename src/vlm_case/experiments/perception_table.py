@@ -11,9 +11,9 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
-from typing import Any
+
+from vlm_case.experiments.tables import published_csv
 
 HELD_OUT_SEED = 7
 HELD_OUT_SPAN = (0.7, 1.0)
@@ -34,11 +34,7 @@ class PerceptionRow:
 
 def published_rows() -> list[PerceptionRow]:
     """The paper's Table 1."""
-    text = (
-        resources.files("vlm_case.experiments")
-        .joinpath("data", "vlm_accuracy.csv")
-        .read_text(encoding="utf-8")
-    )
+    text = published_csv("vlm_accuracy.csv")
     rows = []
     for row in csv.DictReader(io.StringIO(text)):
         fields = tuple(
@@ -59,9 +55,9 @@ def published_rows() -> list[PerceptionRow]:
 
 def classifier_row(
     directory: Path, frames: int, weights: str | None, workers: int
-) -> tuple[PerceptionRow, dict[str, Any]]:
+) -> PerceptionRow:
     """Render (or finish rendering) the held-out frames into ``directory`` and score the
-    classifier on all of them; the row and the evaluation's JSON."""
+    classifier on all of them (its per-frame predictions beside them)."""
     from vlm_case.context.backends.classifier import ClassifierBackend
     from vlm_case.dataset.render import render_dataset
     from vlm_case.perception.evaluate import evaluate_folder, write_predictions
@@ -79,7 +75,7 @@ def classifier_row(
     evaluation = evaluate_folder(reader, directory, "all")
     write_predictions(evaluation, directory / "predictions-all.jsonl")
     accuracy = evaluation.field_accuracy
-    row = PerceptionRow(
+    return PerceptionRow(
         "vlm-case classifier" if weights is None else f"classifier ({Path(weights).name})",
         "embedded, NumPy",
         (
@@ -92,7 +88,6 @@ def classifier_row(
         evaluation.mean_inference_s,
         evaluation.frames,
     )
-    return row, evaluation.to_json()
 
 
 HEADERS = (

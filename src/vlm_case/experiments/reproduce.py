@@ -106,9 +106,7 @@ def reproduce(
     rows = published_rows()
     frames = QUICK_PERCEPTION_FRAMES if quick else FULL_PERCEPTION_FRAMES
     try:
-        row, _ = classifier_row(
-            out / "perception", frames, config.context.classifier_weights, workers
-        )
+        row = classifier_row(out / "perception", frames, config.context.classifier_weights, workers)
         rows.append(row)
         note = (
             f"{row.frames} held-out frames at 1280x720 (seed 7, the last 30 % of each route; the "

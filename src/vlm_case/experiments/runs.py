@@ -98,14 +98,10 @@ def plan_runs(
     negative = [seed for seed in seeds if seed < 0]
     if negative:
         raise InvalidInputError(f"seeds: must be >= 0, got {negative[0]}")
-    top = config.vehicle.top_speed_mps
+    from vlm_case.loop.compose import check_speeds  # loads the simulator
+
     for spec in scenarios:
-        lead = 0.0 if spec.lead is None else spec.lead.speed_mps
-        if max(spec.target_speed_mps, lead) > top:
-            raise InvalidInputError(
-                f"{spec.scenario_id}: a speed of {3.6 * max(spec.target_speed_mps, lead):.4g} "
-                f"km/h is beyond the vehicle's top speed ({3.6 * top:.4g} km/h)"
-            )
+        check_speeds(spec, config)
     runs: list[RunSpec] = []
     for spec in scenarios:
         for name in controllers:

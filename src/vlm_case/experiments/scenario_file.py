@@ -92,7 +92,7 @@ def _entry(entry: Any, base: Path, where: str) -> ScenarioSpec:
         raise ConfigError(
             f"{where}.id: {scenario_id!r} must be 1-80 letters, digits, '-', '_' or '.'"
         )
-    target_kph = _speed(entry["target_speed_kph"], f"{where}.target_speed_kph")
+    target_kph = _positive(entry["target_speed_kph"], f"{where}.target_speed_kph")
     condition_id, context, conditions = _look(entry, where)
     lead = None if entry.get("lead") is None else _lead(entry["lead"], f"{where}.lead")
     if lead is None:
@@ -115,7 +115,7 @@ def _entry(entry: Any, base: Path, where: str) -> ScenarioSpec:
     )
 
 
-def _speed(value: Any, where: str) -> float:
+def _positive(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{where}: expected a number, got {value!r}")
     speed = require_finite(where, float(value))
@@ -162,7 +162,7 @@ def _lead(value: Any, where: str) -> LeadParameters:
         raise ConfigError(f"{where}.speed_mps: give speed_kph")
     if "speed_kph" not in values:
         raise ConfigError(f"{where}.speed_kph: missing")
-    values["speed_mps"] = _speed(values.pop("speed_kph"), f"{where}.speed_kph") * KPH
+    values["speed_mps"] = _positive(values.pop("speed_kph"), f"{where}.speed_kph") * KPH
     try:
         return from_mapping(LeadParameters, values, path=where)
     except ValueError as error:
@@ -196,19 +196,16 @@ def _route(value: Any, base: Path, where: str) -> RouteSpec:
 
 
 def _xodr_csv(file: Path, value: dict[str, Any], where: str) -> str:
-    from vlm_case.sim.opendrive import opendrive_samples  # needs the opendrive extra
+    from vlm_case.sim.opendrive import opendrive_samples, parse_lane_sequence
 
     lanes_text = value.get("lanes")
     if not isinstance(lanes_text, str):
         raise ConfigError(f"{where}.lanes: expected ROAD:LANE pairs, e.g. '76:3,723:3'")
     try:
-        lanes = [
-            (int(road), int(lane))
-            for road, lane in (item.split(":") for item in lanes_text.split(",") if item.strip())
-        ]
-    except ValueError:
-        raise ConfigError(f"{where}.lanes: {lanes_text!r} is not ROAD:LANE pairs") from None
-    length = _speed(value.get("length_m"), f"{where}.length_m")  # a positive number
+        lanes = parse_lane_sequence(lanes_text)
+    except ValueError as error:
+        raise ConfigError(f"{where}.lanes: {error}") from None
+    length = _positive(value.get("length_m"), f"{where}.length_m")
     text = read_text_file(file, "OpenDRIVE file", RouteError)
     return route_csv_text(opendrive_samples(text, file.stem, lanes, length))
 

@@ -197,13 +197,16 @@ def _parse_published(text: str) -> Value:
     return Value(float(text))
 
 
+def published_csv(name: str) -> str:
+    """The text of one of the paper's result tables shipped in ``experiments/data``."""
+    return (
+        resources.files("vlm_case.experiments").joinpath("data", name).read_text(encoding="utf-8")
+    )
+
+
 def published_values(spec: TableSpec) -> dict[tuple[str, str], dict[str, Value]]:
     """The paper's values of a table: (condition, controller) -> column header -> value."""
-    text = (
-        resources.files("vlm_case.experiments")
-        .joinpath("data", spec.published_file)
-        .read_text(encoding="utf-8")
-    )
+    text = published_csv(spec.published_file)
     by_label = {label: name for name, label in CONTROLLER_LABELS.items()}
     out: dict[tuple[str, str], dict[str, Value]] = {}
     condition = ""

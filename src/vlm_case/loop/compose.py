@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends import ContextBackend
@@ -19,6 +20,7 @@ from vlm_case.control.base import Controller
 from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.controllers import build_controller
 from vlm_case.loop.result import EpisodeResult
+from vlm_case.sim.lead import LeadParameters
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import Scenario
 from vlm_case.validation import InvalidInputError
@@ -54,7 +56,20 @@ class ComposedRun:
         return loop.result(controller.name)
 
 
-def check_speeds(scenario: Scenario, config: VlmCaseConfig) -> None:
+class HasSpeeds(Protocol):
+    """What a speed check reads: a scenario, or its description before it is built."""
+
+    @property
+    def scenario_id(self) -> str: ...
+
+    @property
+    def target_speed_mps(self) -> float: ...
+
+    @property
+    def lead(self) -> LeadParameters | None: ...
+
+
+def check_speeds(scenario: HasSpeeds, config: VlmCaseConfig) -> None:
     """Reject a scenario whose ego target or lead speed the vehicle cannot reach.
 
     Raises:

@@ -41,6 +41,21 @@ TOWN_LANES: dict[str, tuple[str, float, tuple[tuple[int, int], ...]]] = {
 ``town04_route.csv`` were sampled from."""
 
 
+def parse_lane_sequence(text: str) -> list[tuple[int, int]]:
+    """``"76:3,723:3"`` as [(76, 3), (723, 3)]: the lanes in driving order.
+
+    Raises:
+        ValueError: an item is not ROAD:LANE with two integers (the message quotes the text).
+    """
+    try:
+        pairs = [item.split(":") for item in text.split(",") if item.strip()]
+        return [(int(road), int(lane)) for road, lane in pairs]
+    except ValueError:
+        raise ValueError(
+            f"{text!r}: expected ROAD:LANE pairs separated by commas, e.g. 76:3,723:3"
+        ) from None
+
+
 def _carla() -> Any:
     try:
         import carla
