@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -31,3 +32,13 @@ def renderer() -> Iterator[Renderer]:
         pytest.skip(f"no headless OpenGL here: {error}")
     yield camera
     camera.close()
+
+
+@pytest.fixture(scope="session")
+def tiny_vlm(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny Qwen3-VL checkpoint folder built offline (skipped without the vlm extra)."""
+    pytest.importorskip("transformers")
+    pytest.importorskip("peft")
+    from tests.tiny_vlm import build_tiny_qwen3_vl
+
+    return build_tiny_qwen3_vl(tmp_path_factory.mktemp("tiny-qwen3-vl"))

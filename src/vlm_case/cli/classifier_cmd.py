@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag
+from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
 from vlm_case.validation import InvalidInputError
 
@@ -31,21 +32,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     evaluate = actions.add_parser(
         "eval", help="the paper's Table 1 columns on a dataset folder (no PyTorch needed)"
     )
-    evaluate.add_argument("--data", type=Path, required=True, metavar="DIR")
-    evaluate.add_argument("--split", choices=("train", "val", "test", "all"), default="test")
+    add_eval_arguments(evaluate)
     evaluate.add_argument(
         "--weights",
         type=Path,
         default=None,
         metavar="FILE",
         help="default: the configuration's context.classifier_weights, else the shipped model",
-    )
-    evaluate.add_argument(
-        "--predictions",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="per-frame predictions as JSONL (default DIR/predictions-<split>.jsonl)",
     )
     add_json_flag(evaluate)
     evaluate.set_defaults(handler=eval_command)
@@ -83,21 +76,9 @@ def train_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRes
 def eval_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Score the classifier on a split and write its predictions."""
     from vlm_case.context.backends.classifier import ClassifierBackend
-    from vlm_case.perception.evaluate import evaluate_folder, write_predictions
+    from vlm_case.perception.evaluate import evaluate_folder
 
-    reader = ClassifierBackend.load(args.weights or config.context.classifier_weights)
+    weights = args.weights or config.context.classifier_weights
+    reader = ClassifierBackend.load(weights)
     evaluation = evaluate_folder(reader, args.data, args.split)
-    out = args.predictions or args.data / f"predictions-{args.split}.jsonl"
-    write_predictions(evaluation, out)
-    fields = evaluation.field_accuracy
-    header = "road surface  weather  time of day  illumination  all fields  inference (ms)"
-    row = (
-        f"{100 * fields['road_surface']:12.2f}  {100 * fields['weather']:7.2f}  "
-        f"{100 * fields['time_of_day']:11.2f}  {100 * fields['illumination_assistance']:12.2f}  "
-        f"{100 * evaluation.all_fields_accuracy:10.2f}  {1e3 * evaluation.mean_inference_s:14.2f}"
-    )
-    return CommandResult(
-        text=f"{args.data} ({args.split}, {evaluation.frames} frames), accuracy in %:\n"
-        f"{header}\n{row}\npredictions: {out}",
-        data={**evaluation.to_json(), "split": args.split, "predictions": str(out)},
-    )
+    return evaluation_result(evaluation, args, f"classifier ({weights or 'shipped'})")

@@ -1,12 +1,15 @@
-"""``vlm-case context map | parse | prompt``."""
+"""``vlm-case context map | parse | eval | prompt``."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 from vlm_case.cli.output import CommandResult, add_json_flag
+from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.backends import BACKENDS
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.context.mapping import to_parameters
 from vlm_case.context.parser import MAX_ANSWER_CHARS, parse_context
@@ -35,6 +38,20 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     add_json_flag(parse)
     parse.set_defaults(handler=run_parse)
 
+    evaluate = actions.add_parser(
+        "eval",
+        help="the paper's Table 1 row for any context backend on a dataset folder",
+    )
+    evaluate.add_argument(
+        "--context",
+        choices=sorted(BACKENDS),
+        default=None,
+        help="the backend (default: the configuration's context.backend)",
+    )
+    add_eval_arguments(evaluate)
+    add_json_flag(evaluate)
+    evaluate.set_defaults(handler=run_eval)
+
     prompt = actions.add_parser("prompt", help="print the instruction prompt P")
     add_json_flag(prompt)
     prompt.set_defaults(handler=run_prompt)
@@ -62,6 +79,19 @@ def run_parse(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
         text=", ".join(f"{key} = {value}" for key, value in labels.items()),
         data=dict(labels),
     )
+
+
+def run_eval(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
+    """Score the configured (or named) backend through the one evaluation path."""
+    from vlm_case.context.backends import make_backend
+    from vlm_case.perception.evaluate import evaluate_folder
+
+    settings = (
+        config.context if args.context is None else replace(config.context, backend=args.context)
+    )
+    backend = make_backend(settings, seed=0)
+    evaluation = evaluate_folder(backend, args.data, args.split)
+    return evaluation_result(evaluation, args, f"context backend {settings.backend}")
 
 
 def run_prompt(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:

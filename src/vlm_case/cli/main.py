@@ -25,6 +25,7 @@ from vlm_case.cli import (
     reproduce_cmd,
     route_cmd,
     run_cmd,
+    vlm_cmd,
 )
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
@@ -62,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     render_cmd.register(subparsers)
     dataset_cmd.register(subparsers)
     classifier_cmd.register(subparsers)
+    vlm_cmd.register(subparsers)
     bench_cmd.register(subparsers)
     experiment_cmd.register(subparsers)
     reproduce_cmd.register(subparsers)

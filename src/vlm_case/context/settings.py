@@ -144,6 +144,81 @@ class OpenAIServerConfig:
             raise ConfigError(f"structured_output: {self.structured_output!r} is not known")
 
 
+class Decoding(enum.StrEnum):
+    """How the ``transformers`` backend gets an answer out of the model."""
+
+    CONSTRAINED = (
+        "constrained"  # the JSON around the values fixed, each value scored over its labels
+    )
+    FREE = "free"  # plain greedy generation, the text checked by the parser
+
+
+_DTYPES = ("auto", "bfloat16", "float16", "float32")
+
+
+@dataclass(frozen=True, slots=True)
+class TransformersConfig:
+    """The ``transformers`` backend: a Qwen3-VL checkpoint run in this process.
+
+    Attributes:
+        model: a local checkpoint folder or a hub id (the paper's base model by default).
+        adapter: a LoRA adapter folder (PEFT) applied on top, or None for the base model.
+        decoding: ``constrained`` (the default; always a valid answer, with per-field
+            confidences from the label probabilities) or ``free`` (greedy generation).
+        device: ``auto`` (the first CUDA GPU if there is one, else the CPU), ``cpu``,
+            ``cuda`` or ``cuda:N``.
+        dtype: the weights' type; ``auto`` is bfloat16 on a GPU that has it, float32 on the
+            CPU.
+        max_pixels: frames are scaled down (aspect kept, sides a multiple of the vision
+            tower's patch times merge size) to at most this many pixels; image tokens
+            dominate a VLM's latency (1280 x 720 is about 900 of them for Qwen3-VL).
+        image_size: (width, height) of the frames the loop renders for the backend.
+        max_new_tokens: the cap on a free answer's length.
+        local_files_only: never reach a model hub (a hub id must then be in the local cache).
+        latency_s: the latency charged on the simulator clock (the paper's tuned 8B: 1.18 s
+            per frame); ``--realtime`` measures the real one.
+    """
+
+    model: str = "Qwen/Qwen3-VL-8B-Instruct"
+    adapter: str | None = None
+    decoding: Decoding = Decoding.CONSTRAINED
+    device: str = "auto"
+    dtype: str = "auto"
+    max_pixels: int = 1280 * 720
+    image_size: tuple[int, int] = (1280, 720)
+    max_new_tokens: int = 96
+    local_files_only: bool = False
+    latency_s: float = 1.18
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, str) or not self.model.strip():
+            raise ConfigError("model: must be a checkpoint folder or a hub id")
+        if self.adapter is not None and (not isinstance(self.adapter, str) or not self.adapter):
+            raise ConfigError(f"adapter: expected a folder or null, got {self.adapter!r}")
+        if not isinstance(self.decoding, Decoding):
+            raise ConfigError(f"decoding: {self.decoding!r} is not one of constrained, free")
+        device = self.device
+        if not (
+            device in ("auto", "cpu", "cuda")
+            or (device.startswith("cuda:") and device[5:].isdigit())
+        ):
+            raise ConfigError(f"device: expected auto, cpu, cuda or cuda:N, got {device!r}")
+        if self.dtype not in _DTYPES:
+            raise ConfigError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
+        if isinstance(self.max_pixels, bool) or not 32 * 32 <= self.max_pixels <= 4096 * 4096:
+            raise ConfigError(f"max_pixels: expected 1024..16777216, got {self.max_pixels!r}")
+        width, height = self.image_size
+        if not (16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ConfigError(f"image_size: expected 16..4096 pixels a side, got {self.image_size}")
+        if isinstance(self.max_new_tokens, bool) or not 8 <= self.max_new_tokens <= 4096:
+            raise ConfigError(f"max_new_tokens: expected 8..4096, got {self.max_new_tokens!r}")
+        if not isinstance(self.local_files_only, bool):
+            raise ConfigError(
+                f"local_files_only: expected true or false, got {self.local_files_only!r}"
+            )
+        require_non_negative("latency_s", self.latency_s)
+
+
 @dataclass(frozen=True, slots=True)
 class ContextConfig:
     """Where the context comes from, and how it reaches the controller (SPEC §7).
@@ -151,7 +226,8 @@ class ContextConfig:
     Attributes:
         backend: ``classifier`` (the default: the embedded model reads the front camera),
             ``oracle`` (the simulator's truth under the car, no camera), ``surrogate`` (a
-            VLM's measured errors and latency, no camera).
+            VLM's measured errors and latency, no camera), ``openai`` (a VLM behind an
+            OpenAI-compatible server), ``transformers`` (a Qwen3-VL checkpoint in process).
         period_s: a frame is captured and submitted this often (the paper's VLM: 2 s).
         realtime: run the runner on the wall clock (the loop paced in real time), as on a
             vehicle; otherwise the backend's latency is charged on the simulator clock and
@@ -167,6 +243,7 @@ class ContextConfig:
         surrogate: the surrogate's accuracies and latency.
         classifier_weights: a classifier weights file; None for the one shipped.
         openai: the ``openai`` backend's server and request settings.
+        transformers: the ``transformers`` backend's checkpoint, adapter and decoding.
     """
 
     backend: str = "classifier"
@@ -180,6 +257,7 @@ class ContextConfig:
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     classifier_weights: str | None = None
     openai: OpenAIServerConfig = field(default_factory=OpenAIServerConfig)
+    transformers: TransformersConfig = field(default_factory=TransformersConfig)
 
     def __post_init__(self) -> None:
         from vlm_case.context.backends import BACKENDS  # the registry imports this module

@@ -1,7 +1,12 @@
 """One evaluation path for every context reader: the paper's Table 1 on any dataset folder.
 
-A reader is anything with ``predict(image) -> (SceneContext, confidence)`` on a full frame
-(the embedded classifier; the VLM backends of the next issue). Each frame is read from disk
+A reader is anything with ``predict(image) -> (SceneContext | None, confidence)`` on a full
+frame: the embedded classifier, the ``transformers`` VLM (zero-shot or with a LoRA adapter).
+Any other context backend (``surrogate``, ``openai``, ``oracle``) is asked as the loop asks
+it: the frame resized to the size it wants, in a request that carries the label as the
+simulator's truth (which only the stand-ins for perception look at), its answer validated
+like any answer in the loop. A reading of None (an answer rejected) counts as wrong on every
+field. Each frame is read from disk
 at its own size, so the time per frame includes the reader's own resizing, and the result is
 the paper's columns: accuracy per field, all-fields accuracy, mean inference time, plus the
 predictions per frame.
@@ -18,6 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from vlm_case.context.backends.base import ContextBackend, ContextRequest, validate_answer
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.dataset.records import LabelledFrame, load_split
 from vlm_case.validation import InvalidInputError
@@ -26,8 +32,8 @@ from vlm_case.validation import InvalidInputError
 class ContextReader(Protocol):
     """Reads the context of one frame."""
 
-    def predict(self, image: Any) -> tuple[SceneContext, dict[str, float]]:
-        """The context and the per-field confidence."""
+    def predict(self, image: Any) -> tuple[SceneContext | None, dict[str, float]]:
+        """The context (None if no valid one was read) and the per-field confidence."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,8 @@ class Evaluation:
         }
 
 
-def _image(frame: LabelledFrame) -> np.ndarray:
+def read_frame_image(frame: LabelledFrame) -> np.ndarray:
+    """A frame's image as H x W x 3 uint8 RGB."""
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -69,19 +76,38 @@ def _image(frame: LabelledFrame) -> np.ndarray:
         raise InvalidInputError(f"{frame.image_path}: cannot read the image ({error})") from None
 
 
-def evaluate(reader: ContextReader, frames: Iterable[LabelledFrame]) -> Evaluation:
+def _ask_backend(
+    backend: ContextBackend, image: np.ndarray, truth: SceneContext, frame_id: int
+) -> tuple[SceneContext | None, dict[str, float]]:
+    from PIL import Image
+
+    size = backend.image_size
+    if size is not None and (image.shape[1], image.shape[0]) != size:
+        resized = Image.fromarray(image, mode="RGB").resize(size, Image.Resampling.BILINEAR)
+        image = np.asarray(resized, dtype=np.uint8)
+    request = ContextRequest(frame_id, 0.0, image, truth)
+    answer = backend.infer(request)
+    if validate_answer(answer, request):
+        return None, {}
+    return answer.context, dict(answer.confidence)
+
+
+def evaluate(reader: ContextReader | ContextBackend, frames: Iterable[LabelledFrame]) -> Evaluation:
     """Read every frame and score the readings against the labels."""
     right = dict.fromkeys(FIELD_TYPES, 0)
     all_right, count, elapsed = 0, 0, 0.0
     predictions: list[dict[str, Any]] = []
     for frame in frames:
-        image = _image(frame)
+        image = read_frame_image(frame)
         start = time.perf_counter()
-        context, confidence = reader.predict(image)
+        if hasattr(reader, "predict"):
+            context, confidence = reader.predict(image)
+        else:
+            context, confidence = _ask_backend(reader, image, frame.context, count)
         elapsed += time.perf_counter() - start
         truth = frame.context.to_json_dict()
-        reading = context.to_json_dict()
-        hits = {name: truth[name] == reading[name] for name in FIELD_TYPES}
+        reading = context.to_json_dict() if context is not None else None
+        hits = {name: reading is not None and truth[name] == reading[name] for name in FIELD_TYPES}
         for name, hit in hits.items():
             right[name] += hit
         all_right += all(hits.values())
@@ -105,7 +131,9 @@ def evaluate(reader: ContextReader, frames: Iterable[LabelledFrame]) -> Evaluati
     )
 
 
-def evaluate_folder(reader: ContextReader, directory: Path, split: str) -> Evaluation:
+def evaluate_folder(
+    reader: ContextReader | ContextBackend, directory: Path, split: str
+) -> Evaluation:
     """:func:`evaluate` on one split of a dataset folder, or ``all`` of them."""
     splits = ("train", "val", "test") if split == "all" else (split,)
     frames = [

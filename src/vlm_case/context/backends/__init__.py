@@ -2,7 +2,8 @@
 
 ``oracle`` (the simulator's truth), ``surrogate`` (a VLM's measured errors and latency) and
 ``classifier`` (the embedded default, NumPy only) come with the package; ``openai`` asks a VLM
-behind any OpenAI-compatible server (the ``openai`` extra). :func:`make_backend` names the
+behind any OpenAI-compatible server (the ``openai`` extra) and ``transformers`` runs a Qwen3-VL
+checkpoint in process (the ``vlm`` extra). :func:`make_backend` names the
 extra to install when a backend's dependency is missing.
 """
 
@@ -48,11 +49,19 @@ def _openai(config: ContextConfig, seed: int) -> ContextBackend:
     return OpenAIServerBackend(config.openai)
 
 
+def _transformers(config: ContextConfig, seed: int) -> ContextBackend:
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    del seed
+    return TransformersBackend(config.transformers)
+
+
 BACKENDS: dict[str, Callable[[ContextConfig, int], ContextBackend]] = {
     "oracle": _oracle,
     "surrogate": _surrogate,
     "classifier": _classifier,
     "openai": _openai,
+    "transformers": _transformers,
 }
 """Known backends by name."""
 

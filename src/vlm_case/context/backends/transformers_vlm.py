@@ -1,0 +1,102 @@
+"""The ``transformers`` backend: a Qwen3-VL checkpoint (and a LoRA adapter) in this process.
+
+The frame and the prompt P go through the checkpoint's chat template and image processor
+(:mod:`vlm_model`); the answer is decoded constrained to the answer's template, so it is
+always a valid context with a per-field confidence, or freely, when the text goes through the
+parser like any server's answer (:mod:`vlm_decoding`). Needs the ``vlm`` extra (PyTorch,
+transformers, peft); a GPU for the real 8B model.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from vlm_case.context.backends.base import BackendAnswer, ContextRequest, check_image
+from vlm_case.context.labels import FIELD_TYPES, SceneContext
+from vlm_case.context.parser import ContextParseError, parse_context
+from vlm_case.context.prompt import CONTEXT_PROMPT
+from vlm_case.context.settings import Decoding, TransformersConfig
+
+
+class TransformersBackend:
+    """Reads the context with a Qwen3-VL model run by ``transformers``.
+
+    Args:
+        config: checkpoint, adapter, device, dtype, decoding and image settings.
+        model, processor: an already loaded model and its :class:`VlmProcessor` (loaded from
+            ``config`` when None; fine-tuning hands over the model it is training).
+        prompt: the instruction prompt (P by default).
+    """
+
+    name = "transformers"
+
+    def __init__(
+        self,
+        config: TransformersConfig,
+        model: Any = None,
+        processor: Any = None,
+        prompt: str = CONTEXT_PROMPT,
+    ) -> None:
+        from vlm_case.context.backends.vlm_model import load_model, load_processor
+
+        self.config = config
+        self.prompt = prompt
+        self.processor = processor or load_processor(
+            config.model, config.max_pixels, config.local_files_only
+        )
+        self.model = model or load_model(
+            config.model, config.adapter, config.device, config.dtype, config.local_files_only
+        )
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """The frames it asks the loop for (width, height)."""
+        return self.config.image_size
+
+    def simulated_latency_s(self, rng: np.random.Generator) -> float:
+        """The configured latency (a GPU's wall time is not deterministic)."""
+        del rng
+        return self.config.latency_s
+
+    def read(self, image: np.ndarray) -> tuple[SceneContext | None, dict[str, float], str, str]:
+        """Context (or None), confidence, raw text and error for one frame of any size."""
+        from vlm_case.context.backends.vlm_decoding import constrained_answer, free_answer
+
+        inputs = self.processor.encode(image, self.prompt)
+        if self.config.decoding is Decoding.CONSTRAINED:
+            reading = constrained_answer(self.model, self.processor, inputs)
+            context = SceneContext.from_labels(**reading.labels)
+            return context, reading.confidence, reading.text, ""
+        text = free_answer(self.model, self.processor, inputs, self.config.max_new_tokens)
+        try:
+            context = parse_context(text)
+        except ContextParseError as error:
+            return None, {}, text, f"invalid answer ({error.kind}): {error}"
+        # Greedy text carries no calibrated probability: confidence 1 means "as answered".
+        return context, dict.fromkeys(FIELD_TYPES, 1.0), text, ""
+
+    def infer(self, request: ContextRequest) -> BackendAnswer:
+        """Read one frame of the configured size; every failure is an answer with its error."""
+        start = time.perf_counter()
+        try:
+            image = check_image(request.image, self.image_size)
+        except ValueError as bad_image:
+            return BackendAnswer(request.frame_id, None, error=str(bad_image))
+        context, confidence, text, error = self.read(image)
+        latency = time.perf_counter() - start
+        return BackendAnswer(request.frame_id, context, confidence, latency, raw=text, error=error)
+
+    def predict(self, image: Any) -> tuple[SceneContext | None, dict[str, float]]:
+        """The evaluation reader's interface: a frame of any size (H x W x 3, uint8)."""
+        if (
+            not isinstance(image, np.ndarray)
+            or image.dtype != np.uint8
+            or image.ndim != 3
+            or image.shape[2] != 3
+        ):
+            raise ValueError("image: expected an H x W x 3 uint8 array")
+        context, confidence, _, _ = self.read(image)
+        return context, confidence

@@ -1,0 +1,469 @@
+"""LoRA fine-tuning of Qwen3-VL on a dataset folder (``vlm-case vlm finetune``).
+
+The paper's recipe is the default (:class:`FinetuneSettings`): rank 16, alpha 32, the query
+and value projections of the language model's last twelve decoder layers, 2,000 optimizer
+steps at 1e-4 with a batch of one frame accumulated over eight, loss on the answer only.
+
+1. Load the checkpoint (bf16 on a GPU that has it; optionally 4-bit NF4 with the vision
+   tower and the output head kept unquantised) and wrap it with the adapter.
+2. Walk the training split in a seeded order, one frame per forward pass, accumulating the
+   answer-only cross-entropy over ``grad_accumulation`` frames per AdamW step.
+3. Every ``eval_every`` steps (and at the end) read the validation frames with constrained
+   decoding through the one evaluation path (:mod:`vlm_case.perception.evaluate`); the
+   adapter with the best all-fields accuracy is written to ``OUT/best``.
+4. After each evaluation write ``OUT/last`` (adapter, optimizer and step) atomically: the same
+   command run again resumes from it, and the resumed run matches an uninterrupted one
+   (the order and dropout are seeded per step).
+
+``OUT/history.jsonl`` holds the loss and validation accuracy over the steps and
+``OUT/finetune.json`` the settings and the outcome.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from vlm_case.context.backends.base import BackendError
+from vlm_case.context.backends.vlm_model import VlmProcessor, load_model, load_processor
+from vlm_case.context.settings import TransformersConfig
+from vlm_case.dataset.records import LabelledFrame, load_split
+from vlm_case.perception.evaluate import evaluate, read_frame_image
+from vlm_case.perception.lora_targets import lora_target_modules
+from vlm_case.perception.vlm_examples import training_example
+from vlm_case.validation import ConfigError, InvalidInputError, UnavailableError
+
+RUN_FILE = "finetune.json"
+FORMAT = "vlm-case-finetune"
+
+
+@dataclass(frozen=True, slots=True)
+class FinetuneSettings:
+    """How the adapter is trained (defaults: the paper's recipe).
+
+    Attributes:
+        steps: optimizer steps.
+        learning_rate: AdamW's peak rate, reached after the warm-up, then a cosine decay to
+            zero (:func:`learning_rate_at`).
+        warmup_steps: linear warm-up from 0.
+        grad_accumulation: frames per optimizer step (one frame per forward pass).
+        rank, alpha, dropout: the LoRA update's rank, scaling and dropout.
+        last_layers: how many of the language model's last decoder layers are adapted.
+        eval_every: steps between validations (and checkpoints).
+        val_frames: validate on the first this many validation frames (None: all).
+        max_pixels: frames are scaled to at most this many pixels.
+        quantize_4bit: QLoRA: the base weights in 4-bit NF4 (needs a CUDA GPU and
+            bitsandbytes); the vision tower and the output head stay unquantised.
+        gradient_checkpointing: recompute activations in the backward pass (less memory).
+        dtype: the base weights' type (``auto``: bfloat16 on a GPU that has it).
+        device: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``.
+        seed: seeds the adapter's initial weights, the frame order and the dropout.
+    """
+
+    steps: int = 2000
+    learning_rate: float = 1e-4
+    warmup_steps: int = 50
+    grad_accumulation: int = 8
+    rank: int = 16
+    alpha: float = 32.0
+    dropout: float = 0.05
+    last_layers: int = 12
+    eval_every: int = 250
+    val_frames: int | None = None
+    max_pixels: int = 1280 * 720
+    quantize_4bit: bool = False
+    gradient_checkpointing: bool = False
+    dtype: str = "auto"
+    device: str = "auto"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "grad_accumulation", "rank", "last_layers", "eval_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ConfigError(f"learning_rate: expected > 0, got {self.learning_rate}")
+        if not (math.isfinite(self.alpha) and self.alpha > 0):
+            raise ConfigError(f"alpha: expected > 0, got {self.alpha}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"dropout: expected 0 <= dropout < 1, got {self.dropout}")
+        if self.val_frames is not None and self.val_frames < 1:
+            raise ConfigError(f"val_frames: expected >= 1 or none, got {self.val_frames}")
+        # The device, dtype and pixel limit are checked as the backend checks them.
+        TransformersConfig(device=self.device, dtype=self.dtype, max_pixels=self.max_pixels)
+
+
+@dataclass(frozen=True)
+class FinetuneReport:
+    """What a fine-tuning run did.
+
+    Attributes:
+        out: the run's folder (the adapter to use is ``out / "best"``).
+        steps: optimizer steps done in all (resumed runs included).
+        resumed_from: the step this invocation started from (0: a fresh run).
+        best_step, best_val_accuracy: the kept adapter's step and validation all-fields
+            accuracy.
+        final_loss: the mean answer loss over the last logged steps.
+        seconds: this invocation's wall time.
+    """
+
+    out: Path
+    steps: int
+    resumed_from: int
+    best_step: int
+    best_val_accuracy: float
+    final_loss: float
+    seconds: float
+
+    @property
+    def adapter(self) -> Path:
+        """The best adapter's folder."""
+        return self.out / "best"
+
+
+def _torch() -> Any:
+    try:
+        import peft  # noqa: F401
+        import torch
+    except ImportError:
+        raise UnavailableError(
+            "fine-tuning needs PyTorch, transformers and peft: pip install 'vlm-case[vlm]'"
+        ) from None
+    return torch
+
+
+def _identity(model: str, data: Path, settings: FinetuneSettings) -> dict[str, Any]:
+    return {"format": FORMAT, "model": model, "data": str(Path(data).resolve()), **asdict(settings)}
+
+
+def _prepare_out(out: Path, identity: dict[str, Any], overwrite: bool) -> bool:
+    """Make ``out`` ready; True if a run there is to be resumed."""
+    run_file = out / RUN_FILE
+    if out.exists() and overwrite:
+        if any(out.iterdir()) and not run_file.is_file():
+            raise InvalidInputError(f"{out}: not a fine-tuning folder; refusing to delete it")
+        shutil.rmtree(out)
+    if out.exists() and any(out.iterdir()):
+        try:
+            stored = json.loads(run_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise InvalidInputError(
+                f"{out}: not empty and not a fine-tuning folder; choose another --out"
+            ) from None
+        if stored.get("identity") != identity:
+            changed = sorted(
+                key
+                for key in set(identity) | set(stored.get("identity", {}))
+                if stored.get("identity", {}).get(key) != identity.get(key)
+            )
+            raise InvalidInputError(
+                f"{out} holds a fine-tuning run with other settings ({', '.join(changed)}); "
+                "use --overwrite to start again or another --out"
+            )
+        return (out / "last" / "trainer.pt").is_file()
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(run_file, {"identity": identity, "status": "running"})
+    return False
+
+
+def _write_json(path: Path, value: dict[str, Any]) -> None:
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(json.dumps(value, indent=2) + "\n", encoding="utf-8")
+    partial.replace(path)
+
+
+def _replace_folder(target: Path, write: Any) -> None:
+    """Write a folder through ``write(staging)`` and swap it in (never half written)."""
+    staging = target.with_name(f".{target.name}.partial")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    write(staging)
+    old = target.with_name(f".{target.name}.old")
+    shutil.rmtree(old, ignore_errors=True)
+    if target.exists():
+        target.rename(old)
+    staging.rename(target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _quantization(settings: FinetuneSettings, torch: Any) -> Any:
+    if not settings.quantize_4bit:
+        return None
+    if not torch.cuda.is_available():
+        raise UnavailableError("4-bit QLoRA needs a CUDA GPU (bitsandbytes)")
+    try:
+        import bitsandbytes  # noqa: F401
+        from transformers import BitsAndBytesConfig
+    except ImportError:
+        raise UnavailableError("4-bit QLoRA needs bitsandbytes: pip install bitsandbytes") from None
+    return BitsAndBytesConfig(
+        load_in_4bit=True,
+        bnb_4bit_quant_type="nf4",
+        bnb_4bit_use_double_quant=True,
+        bnb_4bit_compute_dtype=torch.bfloat16,
+        llm_int8_skip_modules=["visual", "lm_head"],
+    )
+
+
+def _adapted_model(model_id: str, settings: FinetuneSettings, torch: Any) -> Any:
+    from peft import LoraConfig, get_peft_model, prepare_model_for_kbit_training
+
+    torch.manual_seed(settings.seed)
+    base = load_model(
+        model_id,
+        device=settings.device,
+        dtype=settings.dtype,
+        quantization=_quantization(settings, torch),
+    )
+    targets = lora_target_modules(base, settings.last_layers)
+    if settings.quantize_4bit:
+        base = prepare_model_for_kbit_training(
+            base, use_gradient_checkpointing=settings.gradient_checkpointing
+        )
+    elif settings.gradient_checkpointing:
+        base.gradient_checkpointing_enable()
+        base.enable_input_require_grads()
+    lora = LoraConfig(
+        r=settings.rank,
+        lora_alpha=settings.alpha,
+        lora_dropout=settings.dropout,
+        target_modules=targets,
+        bias="none",
+    )
+    return get_peft_model(base, lora)
+
+
+def learning_rate_at(step: int, settings: FinetuneSettings) -> float:
+    """The rate of optimizer step ``step`` (from 0): a linear warm-up, then a cosine decay
+    to zero at the last step (the paper gives the peak rate, not a schedule; this is the
+    usual one of LoRA recipes)."""
+    if step < settings.warmup_steps:
+        return settings.learning_rate * (step + 1) / (settings.warmup_steps + 1)
+    span = max(settings.steps - settings.warmup_steps, 1)
+    progress = (step - settings.warmup_steps) / span
+    return settings.learning_rate * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def _frame_order(count: int, seed: int, epoch: int) -> np.ndarray:
+    return np.random.default_rng([seed, epoch]).permutation(count)
+
+
+def _validate(model: Any, processor: VlmProcessor, frames: list[LabelledFrame]) -> float:
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    model.eval()
+    reader = TransformersBackend(
+        TransformersConfig(max_pixels=processor.max_pixels), model=model, processor=processor
+    )
+    accuracy = evaluate(reader, frames).all_fields_accuracy
+    model.train()
+    return accuracy
+
+
+def finetune(
+    model_id: str,
+    data: Path,
+    out: Path,
+    settings: FinetuneSettings = FinetuneSettings(),
+    overwrite: bool = False,
+    progress: IO[str] | None = None,
+) -> FinetuneReport:
+    """Fine-tune a LoRA adapter on ``data``'s train split, selected on its val split.
+
+    Raises:
+        InvalidInputError: bad data or output folder.
+        UnavailableError: a missing library, or 4-bit without a GPU.
+        BackendError: the checkpoint cannot be loaded.
+    """
+    torch = _torch()
+    started = time.perf_counter()
+    train_frames = load_split(data, "train")
+    val_frames = load_split(data, "val")[: settings.val_frames]
+    if not train_frames or not val_frames:
+        raise InvalidInputError(f"{data}: the train and val splits must hold frames")
+    identity = _identity(model_id, data, settings)
+    resume = _prepare_out(Path(out), identity, overwrite)
+    processor = load_processor(model_id, settings.max_pixels)
+    model = _adapted_model(model_id, settings, torch)
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=settings.learning_rate, weight_decay=0.0)
+    step, best_step, best_accuracy, history = 0, 0, -1.0, []
+    if resume:
+        step, best_step, best_accuracy = _load_last(Path(out), model, optimizer, torch)
+    resumed_from = step
+    device = next(model.parameters()).device
+    model.train()
+    losses: list[float] = []
+    while step < settings.steps:
+        torch.manual_seed(settings.seed * 1_000_003 + step)  # dropout, as if never resumed
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate_at(step, settings)
+        total = 0.0
+        for micro in range(settings.grad_accumulation):
+            position = step * settings.grad_accumulation + micro
+            epoch, index = divmod(position, len(train_frames))
+            frame = train_frames[int(_frame_order(len(train_frames), settings.seed, epoch)[index])]
+            example = training_example(processor, read_frame_image(frame), frame.context)
+            batch = {key: value.to(device) for key, value in example.items()}
+            loss = model(**batch).loss / settings.grad_accumulation
+            loss.backward()
+            total += float(loss.detach())
+        optimizer.step()
+        optimizer.zero_grad(set_to_none=True)
+        step += 1
+        losses.append(total)
+        record: dict[str, Any] = {"step": step, "loss": total}
+        history.append(record)
+        if step % settings.eval_every == 0 or step == settings.steps:
+            accuracy = _validate(model, processor, val_frames)
+            record["val_all_fields_accuracy"] = accuracy
+            if accuracy > best_accuracy:
+                best_step, best_accuracy = step, accuracy
+                _replace_folder(Path(out) / "best", model.save_pretrained)
+            # History first: lines past the checkpoint are dropped when resuming.
+            _append_history(Path(out), history)
+            history = []
+            _save_last(Path(out), model, optimizer, step, best_step, best_accuracy, torch)
+        _report(
+            progress,
+            settings,
+            step,
+            losses,
+            record,
+            best_step,
+            best_accuracy,
+            started,
+            resumed_from,
+        )
+    final_loss = float(np.mean(losses[-20:])) if losses else float("nan")
+    report = FinetuneReport(
+        Path(out),
+        step,
+        resumed_from,
+        best_step,
+        best_accuracy,
+        final_loss,
+        time.perf_counter() - started,
+    )
+    _write_json(
+        Path(out) / RUN_FILE,
+        {
+            "identity": identity,
+            "status": "done",
+            "steps": step,
+            "best_step": best_step,
+            "best_val_all_fields_accuracy": best_accuracy,
+            "train_frames": len(train_frames),
+            "val_frames": len(val_frames),
+        },
+    )
+    return report
+
+
+def _append_history(out: Path, records: list[dict[str, Any]]) -> None:
+    with (out / "history.jsonl").open("a", encoding="utf-8") as stream:
+        for record in records:
+            stream.write(json.dumps(record) + "\n")
+
+
+def _save_last(
+    out: Path, model: Any, optimizer: Any, step: int, best_step: int, best: float, torch: Any
+) -> None:
+    def write(folder: Path) -> None:
+        model.save_pretrained(folder)
+        state = {
+            "step": step,
+            "best_step": best_step,
+            "best": best,
+            "optimizer": optimizer.state_dict(),
+        }
+        torch.save(state, folder / "trainer.pt")
+
+    _replace_folder(out / "last", write)
+
+
+def _load_last(out: Path, model: Any, optimizer: Any, torch: Any) -> tuple[int, int, float]:
+    from peft import set_peft_model_state_dict
+    from safetensors.torch import load_file
+
+    folder = out / "last"
+    try:
+        state = torch.load(folder / "trainer.pt", map_location="cpu", weights_only=True)
+        weights = load_file(str(folder / "adapter_model.safetensors"))
+    except (OSError, RuntimeError, ValueError) as error:
+        raise InvalidInputError(
+            f"{folder}: cannot resume from it ({error}); use --overwrite"
+        ) from None
+    set_peft_model_state_dict(model, weights)
+    optimizer.load_state_dict(state["optimizer"])
+    # Lines after the checkpoint belong to steps that will be run again.
+    history = out / "history.jsonl"
+    if history.exists():
+        kept = [
+            line
+            for line in history.read_text(encoding="utf-8").splitlines()
+            if line.strip() and json.loads(line)["step"] <= state["step"]
+        ]
+        history.write_text("".join(f"{line}\n" for line in kept), encoding="utf-8")
+    return int(state["step"]), int(state["best_step"]), float(state["best"])
+
+
+def _report(
+    stream: IO[str] | None,
+    settings: FinetuneSettings,
+    step: int,
+    losses: list[float],
+    record: dict[str, Any],
+    best_step: int,
+    best: float,
+    started: float,
+    resumed_from: int,
+) -> None:
+    if stream is None:
+        return
+    evaluated = "val_all_fields_accuracy" in record
+    if not evaluated and step % 10 and step != resumed_from + 1:
+        return
+    done = step - resumed_from
+    per_step = (time.perf_counter() - started) / max(done, 1)
+    remaining = per_step * (settings.steps - step)
+    line = (
+        f"step {step}/{settings.steps}  loss {np.mean(losses[-10:]):.4f}  "
+        f"{per_step:.2f} s/step  ETA {remaining / 60:.1f} min"
+    )
+    if evaluated:
+        line += (
+            f"  val all-fields {100 * record['val_all_fields_accuracy']:.2f} % "
+            f"(best {100 * best:.2f} % at step {best_step})"
+        )
+    print(line, file=stream, flush=True)
+
+
+def merge_adapter(model_id: str, adapter: Path, out: Path, device: str = "cpu") -> Path:
+    """The base checkpoint with the adapter folded into its weights, saved as a checkpoint
+    (with the tokenizer and image processor), for servers or tools without LoRA support."""
+    _torch()
+    model = load_model(model_id, str(adapter), device=device, dtype="auto")
+    merged = model.merge_and_unload()
+    processor = load_processor(model_id, TransformersConfig().max_pixels)
+
+    def write(folder: Path) -> None:
+        merged.save_pretrained(folder)
+        processor.tokenizer.save_pretrained(folder)
+        processor.image_processor.save_pretrained(folder)
+
+    try:
+        _replace_folder(Path(out), write)
+    except OSError as error:
+        raise BackendError(f"cannot write the merged model to {out}: {error}") from None
+    return Path(out)

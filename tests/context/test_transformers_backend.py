@@ -1,0 +1,213 @@
+"""The transformers backend on a tiny offline Qwen3-VL: valid answers, exact label scores."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from vlm_case.config import VlmCaseConfig
+from vlm_case.context.answer import FIELD_NAMES, answer_text, answer_through, field_labels
+from vlm_case.context.backends.base import BackendError, ContextRequest, validate_answer
+from vlm_case.context.backends.vlm_model import fit_image_size
+from vlm_case.context.labels import ALL_CONTEXTS
+from vlm_case.context.parser import parse_context
+from vlm_case.context.settings import ContextConfig, Decoding, TransformersConfig
+from vlm_case.validation import ConfigError
+
+SIZE = (160, 90)
+
+
+def _settings(model: Path, **changes: object) -> TransformersConfig:
+    base = TransformersConfig(model=str(model), device="cpu", image_size=SIZE, max_pixels=160 * 96)
+    return replace(base, **changes)  # type: ignore[arg-type]
+
+
+def _frame(seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (SIZE[1], SIZE[0], 3), dtype=np.uint8)
+
+
+@pytest.fixture(scope="module")
+def backend(tiny_vlm: Path):  # type: ignore[no-untyped-def]
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    return TransformersBackend(_settings(tiny_vlm))
+
+
+def test_the_canonical_answer_is_json_the_parser_accepts() -> None:
+    for context in ALL_CONTEXTS:
+        text = answer_text(context)
+        assert text == json.dumps(context.to_json_dict())
+        assert parse_context(text) == context
+    assert answer_through([]) == '{"road_surface": "'
+    assert answer_through(["snow"]) == '{"road_surface": "snow", "weather": "'
+    with pytest.raises(ValueError, match="weather"):
+        answer_through(["dry", "snow"])
+
+
+@given(
+    st.integers(16, 4096),
+    st.integers(16, 4096),
+    st.integers(32 * 32, 2048 * 2048),
+    st.sampled_from([28, 32]),
+)
+def test_fitted_images_keep_to_the_pixel_cap_and_the_patch_grid(
+    width: int, height: int, max_pixels: int, factor: int
+) -> None:
+    fitted_w, fitted_h = fit_image_size(width, height, max_pixels, factor)
+    assert fitted_w % factor == 0
+    assert fitted_h % factor == 0
+    assert factor <= fitted_w <= max(width, factor)
+    assert factor <= fitted_h <= max(height, factor)
+    assert fitted_w * fitted_h <= max(max_pixels, factor * factor)
+
+
+def test_constrained_scores_equal_whole_sequence_scores(backend) -> None:  # type: ignore[no-untyped-def]
+    """The cached, batched label scoring gives each field the probabilities a plain forward
+    pass over the prompt and each whole candidate answer gives."""
+    import torch
+
+    from vlm_case.context.backends.vlm_decoding import constrained_answer
+
+    inputs = backend.processor.encode(_frame(1), backend.prompt)
+    reading = constrained_answer(backend.model, backend.processor, inputs)
+    prompt_length = inputs["input_ids"].shape[1]
+    end = backend.processor.end_of_turn_id
+    chosen: list[str] = []
+    for index, name in enumerate(FIELD_NAMES):
+        candidates = [
+            backend.processor.answer_ids(answer_through([*chosen, label]))
+            + ([end] if index == len(FIELD_NAMES) - 1 else [])
+            for label in field_labels(index)
+        ]
+        shared = 0
+        while all(len(c) > shared and c[shared] == candidates[0][shared] for c in candidates):
+            shared += 1
+        scores = []
+        for tokens in candidates:
+            ids = torch.cat([inputs["input_ids"], torch.tensor([tokens])], dim=1)
+            with torch.no_grad():
+                logits = backend.model(
+                    input_ids=ids,
+                    attention_mask=torch.ones_like(ids),
+                    mm_token_type_ids=torch.cat(
+                        [
+                            inputs["mm_token_type_ids"],
+                            torch.zeros((1, len(tokens)), dtype=torch.long),
+                        ],
+                        1,
+                    ),
+                    pixel_values=inputs["pixel_values"],
+                    image_grid_thw=inputs["image_grid_thw"],
+                ).logits[0]
+            logprobs = torch.log_softmax(logits.float(), dim=-1)
+            scores.append(
+                sum(
+                    float(logprobs[prompt_length + j - 1, tokens[j]])
+                    for j in range(shared, len(tokens))
+                )
+            )
+        expected = torch.softmax(torch.tensor(scores, dtype=torch.float64), dim=0).tolist()
+        got = [reading.probabilities[name][label] for label in field_labels(index)]
+        assert got == pytest.approx(expected, abs=1e-4)
+        assert reading.labels[name] == field_labels(index)[int(np.argmax(expected))]
+        chosen.append(reading.labels[name])
+    assert parse_context(reading.text).to_json_dict() == reading.labels
+
+
+def test_every_constrained_answer_is_a_valid_context(backend) -> None:  # type: ignore[no-untyped-def]
+    for frame_id in range(4):
+        request = ContextRequest(frame_id, 0.0, _frame(frame_id), ALL_CONTEXTS[0])
+        answer = backend.infer(request)
+        assert validate_answer(answer, request) == ""
+        assert answer.raw == answer_text(answer.context)
+        for name in FIELD_NAMES:
+            assert 0.0 < answer.confidence[name] <= 1.0
+
+
+def test_free_generation_is_checked_by_the_parser(tiny_vlm: Path) -> None:
+    """The untrained model writes noise: it is rejected with its text, never used."""
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    free = TransformersBackend(_settings(tiny_vlm, decoding=Decoding.FREE, max_new_tokens=24))
+    request = ContextRequest(7, 0.0, _frame(3), ALL_CONTEXTS[0])
+    answer = free.infer(request)
+    assert answer.context is None
+    assert answer.error.startswith("invalid answer (")
+    assert answer.raw
+    assert validate_answer(answer, request) != ""
+
+
+@pytest.mark.parametrize(
+    "image",
+    [
+        np.zeros((90, 160), np.uint8),
+        np.zeros((90, 160, 4), np.uint8),
+        np.zeros((90, 160, 3), np.float32),
+        np.zeros((91, 160, 3), np.uint8),
+        "frame.png",
+    ],
+)
+def test_a_wrong_image_is_an_answer_with_its_error(backend, image: object) -> None:  # type: ignore[no-untyped-def]
+    answer = backend.infer(ContextRequest(1, 0.0, image, ALL_CONTEXTS[0]))  # type: ignore[arg-type]
+    assert answer.context is None
+    assert "image" in answer.error
+
+
+def test_a_missing_or_foreign_adapter_is_a_clear_error(tiny_vlm: Path, tmp_path: Path) -> None:
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    with pytest.raises(BackendError, match="no such folder"):
+        TransformersBackend(_settings(tiny_vlm, adapter=str(tmp_path / "missing")))
+    with pytest.raises(BackendError, match=r"adapter_config\.json"):
+        TransformersBackend(_settings(tiny_vlm, adapter=str(tmp_path)))
+
+
+def test_a_model_that_is_not_qwen3_vl_is_refused(tmp_path: Path) -> None:
+    from vlm_case.context.backends.vlm_model import load_model
+
+    (tmp_path / "config.json").write_text(json.dumps({"model_type": "bert"}))
+    with pytest.raises(BackendError, match=r"Qwen3-VL"):
+        load_model(str(tmp_path), device="cpu")
+    with pytest.raises(BackendError, match="cannot load"):
+        load_model(str(tmp_path / "nowhere"), device="cpu", local_files_only=True)
+
+
+@pytest.mark.parametrize(
+    ("changes", "named"),
+    [
+        ({"device": "gpu"}, "device"),
+        ({"dtype": "int8"}, "dtype"),
+        ({"max_pixels": 10}, "max_pixels"),
+        ({"model": " "}, "model"),
+        ({"image_size": (8, 8)}, "image_size"),
+        ({"max_new_tokens": 1}, "max_new_tokens"),
+    ],
+)
+def test_bad_settings_are_named(changes: dict[str, object], named: str) -> None:
+    with pytest.raises(ConfigError, match=named):
+        TransformersConfig(**changes)  # type: ignore[arg-type]
+
+
+def test_a_run_drives_on_the_vlms_answers(tiny_vlm: Path, renderer: object) -> None:
+    """``--context transformers`` in the loop: frames from the camera, answers through the
+    runner and the safeguard."""
+    from vlm_case.loop.compose import run_episode
+    from vlm_case.sim.scenario import make_scenario
+
+    del renderer  # only to skip where no OpenGL context can be made
+    scenario = make_scenario("town03", "N1", 40.0)
+    default = VlmCaseConfig()
+    context = ContextConfig(
+        backend="transformers",
+        transformers=_settings(tiny_vlm, image_size=(320, 180), latency_s=1.0),
+    )
+    result = run_episode(scenario, config=replace(default, context=context), seed=0)
+    accepted = [event for event in result.log["context_event"] if " accepted: " in event]
+    assert len(accepted) >= 10
+    assert not [event for event in result.log["context_event"] if "rejected" in event]
