@@ -211,3 +211,14 @@ def test_a_run_drives_on_the_vlms_answers(tiny_vlm: Path, renderer: object) -> N
     accepted = [event for event in result.log["context_event"] if " accepted: " in event]
     assert len(accepted) >= 10
     assert not [event for event in result.log["context_event"] if "rejected" in event]
+
+
+def test_bfloat16_weights_answer_validly(tiny_vlm: Path) -> None:
+    """The dtype a GPU run uses (bf16) works through the same inputs (float32 pixels)."""
+    from vlm_case.context.backends.transformers_vlm import TransformersBackend
+
+    half = TransformersBackend(_settings(tiny_vlm, dtype="bfloat16"))
+    assert str(next(half.model.parameters()).dtype) == "torch.bfloat16"
+    request = ContextRequest(3, 0.0, _frame(5), ALL_CONTEXTS[0])
+    answer = half.infer(request)
+    assert validate_answer(answer, request) == ""
