@@ -4,7 +4,7 @@ No weights can be downloaded here, so the tests build a checkpoint folder with t
 layout and classes as a real Qwen3-VL (``config.json``, ``model.safetensors``,
 ``tokenizer.json`` with the chat template, ``preprocessor_config.json``) and a few hundred
 thousand parameters: four decoder layers of width 64, a two-block vision tower with 16-pixel
-patches merged 2 x 2, and a byte-level BPE of 600 tokens trained with ``tokenizers`` on the
+patches merged 2 x 2 (its random weights wide, so that its features tell frames apart), and a byte-level BPE of 600 tokens trained with ``tokenizers`` on the
 prompt and the answers, split with Qwen's pre-tokenizer pattern and wrapped with Qwen's
 special tokens. The code under test loads it exactly as it loads the real model.
 """
@@ -116,7 +116,10 @@ def build_tiny_qwen3_vl(out: Path, seed: int = 0) -> Path:
             "out_hidden_size": 64,
             "num_position_embeddings": 64,
             "deepstack_visual_indexes": [0],
-            "initializer_range": 0.1,
+            # Wide enough that random features still tell frames apart (at 0.1, night
+            # frames of different surfaces come out almost alike; a real pretrained tower
+            # separates them).
+            "initializer_range": 0.5,
         },
         image_token_id=ids["<|image_pad|>"],
         video_token_id=ids["<|video_pad|>"],

@@ -136,12 +136,10 @@ def test_fine_tuning_teaches_the_frames_and_the_adapter_merges(
     assert code == 0
     tuned = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert tuned["all_fields_accuracy"] == pytest.approx(report.best_val_accuracy)
-    # Measured here: 5 of the 6 frames right on every field (zero-shot: none); the sixth,
-    # snow at night, stays closest to a dry night frame in the random vision tower.
-    assert tuned["all_fields_accuracy"] >= 5 / 6
+    # Every frame right on every field (the run reached it at step 200 here); zero-shot,
+    # the random model gets at most one of them.
+    assert tuned["all_fields_accuracy"] == 1.0
     assert zero_shot.all_fields_accuracy <= 1 / 6
-    for name in FIELDS:
-        assert tuned["field_accuracy"][name] >= 5 / 6
 
     merged = tmp_path / "merged"
     assert (
