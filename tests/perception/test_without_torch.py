@@ -34,3 +34,17 @@ def test_the_classifier_backend_never_imports_pytorch() -> None:
     )
     assert done.returncode == 0, done.stderr
     assert "SceneContext" in done.stdout
+
+
+def test_the_vlm_commands_without_pytorch_name_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "torch", None)
+    code = main(["vlm", "eval", "--model", str(tmp_path), "--data", str(tmp_path)])
+    assert code == 2
+    assert "pip install 'vlm-case[vlm]'" in capsys.readouterr().err
+    code = main(
+        ["vlm", "finetune", "--model", "m", "--data", str(tmp_path), "--out", str(tmp_path / "o")]
+    )
+    assert code == 2
+    assert "pip install 'vlm-case[vlm]'" in capsys.readouterr().err

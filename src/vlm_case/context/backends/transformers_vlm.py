@@ -9,6 +9,7 @@ transformers, peft); a GPU for the real 8B model.
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -44,12 +45,21 @@ class TransformersBackend:
 
         self.config = config
         self.prompt = prompt
-        self.processor = processor or load_processor(
-            config.model, config.max_pixels, config.local_files_only
+        self.processor = (
+            processor
+            if processor is not None
+            else load_processor(config.model, config.max_pixels, config.local_files_only)
         )
-        self.model = model or load_model(
-            config.model, config.adapter, config.device, config.dtype, config.local_files_only
+        self.model = (
+            model
+            if model is not None
+            else load_model(
+                config.model, config.adapter, config.device, config.dtype, config.local_files_only
+            )
         )
+        # One reading at a time: the model keeps per-image state (its rotary offsets) between
+        # the passes of one answer, and a timed-out worker may still be inside one.
+        self._lock = threading.Lock()
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -63,6 +73,10 @@ class TransformersBackend:
 
     def read(self, image: np.ndarray) -> tuple[SceneContext | None, dict[str, float], str, str]:
         """Context (or None), confidence, raw text and error for one frame of any size."""
+        with self._lock:
+            return self._read(image)
+
+    def _read(self, image: np.ndarray) -> tuple[SceneContext | None, dict[str, float], str, str]:
         from vlm_case.context.backends.vlm_decoding import constrained_answer, free_answer
 
         inputs = self.processor.encode(image, self.prompt)

@@ -33,8 +33,10 @@ SUPPORTED_MODEL_TYPES = ("qwen3_vl", "qwen3_vl_moe")
 
 
 def _torch() -> Any:
+    """PyTorch, after checking that the VLM libraries are all there."""
     try:
         import torch
+        import transformers  # noqa: F401
     except ImportError:
         raise BackendError(
             "the transformers backend needs PyTorch, transformers and peft: "
@@ -154,6 +156,7 @@ class VlmProcessor:
 
 def load_processor(model: str, max_pixels: int, local_files_only: bool = False) -> VlmProcessor:
     """The tokenizer and image processor of a checkpoint (folder or hub id)."""
+    _torch()
     try:
         from transformers import AutoImageProcessor, AutoTokenizer
     except ImportError:
