@@ -2,11 +2,12 @@
 
 No weights can be downloaded here, so the tests build a checkpoint folder with the same
 layout and classes as a real Qwen3-VL (``config.json``, ``model.safetensors``,
-``tokenizer.json`` with the chat template, ``preprocessor_config.json``) and a few hundred
-thousand parameters: four decoder layers of width 64, a two-block vision tower with 16-pixel
-patches merged 2 x 2 (its random weights wide, so that its features tell frames apart), and a byte-level BPE of 600 tokens trained with ``tokenizers`` on the
-prompt and the answers, split with Qwen's pre-tokenizer pattern and wrapped with Qwen's
-special tokens. The code under test loads it exactly as it loads the real model.
+``tokenizer.json`` with the chat template, ``preprocessor_config.json``) and under a million
+parameters: four decoder layers of width 64, a two-block vision tower with 16-pixel patches
+merged 2 x 2 (its random weights wide, so that its features tell frames apart), and a
+byte-level BPE of 600 tokens trained with ``tokenizers`` on the prompt and the answers, split
+with Qwen's pre-tokenizer pattern and wrapped with Qwen's special tokens. The code under test
+loads it exactly as it loads the real model.
 """
 
 from __future__ import annotations
