@@ -222,3 +222,21 @@ def test_bfloat16_weights_answer_validly(tiny_vlm: Path) -> None:
     request = ContextRequest(3, 0.0, _frame(5), ALL_CONTEXTS[0])
     answer = half.infer(request)
     assert validate_answer(answer, request) == ""
+
+
+def test_runs_share_one_loaded_model_until_its_files_change(tiny_vlm: Path, tmp_path: Path) -> None:
+    """A sweep builds a backend per run: the checkpoint loads once per process."""
+    import shutil
+
+    from vlm_case.context.backends import make_backend
+
+    copy = shutil.copytree(tiny_vlm, tmp_path / "copy")
+    context = ContextConfig(backend="transformers", transformers=_settings(copy))
+    first, second = make_backend(context, seed=0), make_backend(context, seed=1)
+    assert first.model is second.model  # type: ignore[attr-defined]
+    assert first._lock is second._lock  # type: ignore[attr-defined]
+    (copy / "generation_config.json").write_text(
+        (copy / "generation_config.json").read_text() + "\n"
+    )
+    third = make_backend(context, seed=2)
+    assert third.model is not first.model  # type: ignore[attr-defined]

@@ -41,7 +41,7 @@ class TransformersBackend:
         processor: Any = None,
         prompt: str = CONTEXT_PROMPT,
     ) -> None:
-        from vlm_case.context.backends.vlm_model import load_model, load_processor
+        from vlm_case.context.backends.vlm_model import load_processor, shared_model
 
         self.config = config
         self.prompt = prompt
@@ -50,16 +50,16 @@ class TransformersBackend:
             if processor is not None
             else load_processor(config.model, config.max_pixels, config.local_files_only)
         )
-        self.model = (
-            model
-            if model is not None
-            else load_model(
+        if model is None:
+            # Loaded once per process and shared by every run's backend; its lock keeps
+            # readings one at a time (the model holds per-image state between the passes of
+            # one answer, and a timed-out worker may still be inside one).
+            model, self._lock = shared_model(
                 config.model, config.adapter, config.device, config.dtype, config.local_files_only
             )
-        )
-        # One reading at a time: the model keeps per-image state (its rotary offsets) between
-        # the passes of one answer, and a timed-out worker may still be inside one.
-        self._lock = threading.Lock()
+        else:
+            self._lock = threading.Lock()
+        self.model = model
 
     @property
     def image_size(self) -> tuple[int, int]:

@@ -17,7 +17,9 @@ Everything here imports torch lazily; it is used by the ``transformers`` backend
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -244,3 +246,48 @@ def load_model(
         network.to(where)
     network.eval()
     return network
+
+
+def _stamp(location: str | None) -> tuple[tuple[str, int, int], ...]:
+    """What identifies a local folder's current files (names, sizes, times); () for a hub id."""
+    if location is None or not Path(location).is_dir():
+        return ()
+    return tuple(
+        sorted(
+            (entry.name, entry.stat().st_size, entry.stat().st_mtime_ns)
+            for entry in Path(location).iterdir()
+            if entry.is_file()
+        )
+    )
+
+
+@functools.lru_cache(maxsize=2)
+def _cached_model(
+    model: str,
+    adapter: str | None,
+    device: str,
+    dtype: str,
+    local_files_only: bool,
+    stamps: tuple[object, ...],
+) -> tuple[Any, threading.Lock]:
+    del stamps  # part of the key only: rewritten files load afresh
+    return load_model(model, adapter, device, dtype, local_files_only), threading.Lock()
+
+
+def shared_model(
+    model: str,
+    adapter: str | None,
+    device: str,
+    dtype: str,
+    local_files_only: bool,
+) -> tuple[Any, threading.Lock]:
+    """:func:`load_model` once per process for the same arguments and files, with the lock
+    that serialises readings on it.
+
+    A sweep composes one run after another in each worker, and every run builds its backend
+    anew; reloading an 8B checkpoint for each would cost more than the run. The two most
+    recent models stay loaded; a local checkpoint or adapter whose files changed is loaded
+    again.
+    """
+    stamps = (_stamp(model), _stamp(adapter))
+    return _cached_model(model, adapter, device, dtype, local_files_only, stamps)
