@@ -11,8 +11,8 @@ import pytest
 from vlm_case.context.backends import BackendError, ContextRequest, make_backend
 from vlm_case.context.backends.classifier import FRAME_SIZE, shipped_weights_path
 from vlm_case.context.conditions import CONDITIONS, get_condition
-from vlm_case.context.labels import FIELD_TYPES, RoadSurface
-from vlm_case.context.settings import ContextConfig, SurrogateConfig
+from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext
+from vlm_case.context.settings import ContextConfig, SurrogateConfig, SurrogateErrorMode
 from vlm_case.loop.camera_feed import CameraFeed
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
@@ -53,6 +53,48 @@ def test_the_surrogate_is_wrong_as_often_as_configured_and_picks_the_other_label
     # A wrong answer is one of the other labels, each about as often.
     assert abs(surfaces[RoadSurface.DRY] - surfaces[RoadSurface.SNOW]) < 0.15 * wrong
     assert all(answer is not None and answer.weather == TRUTH.weather for answer in answers)
+
+
+@pytest.mark.parametrize(
+    ("mode", "field", "truth", "read"),
+    [
+        ("snow_as_dry", "road_surface", "snow", "dry"),
+        ("snow_as_dry", "road_surface", "wet", "dry"),
+        ("fog_as_clear", "weather", "dense_fog", "clear"),
+        ("fog_as_clear", "weather", "heavy_rain", "clear"),
+    ],
+)
+def test_a_directed_error_mode_reads_the_dangerous_label(
+    mode: str, field: str, truth: str, read: str
+) -> None:
+    settings = replace(
+        SurrogateConfig(),
+        road_surface_accuracy=0.6,
+        weather_accuracy=0.6,
+        error_mode=SurrogateErrorMode(mode),
+    )
+    surrogate = make_backend(ContextConfig(backend="surrogate", surrogate=settings), seed=4)
+    context = SceneContext.from_labels(**{**TRUTH.to_json_dict(), field: truth})
+    answers = [surrogate.infer(ContextRequest(i, 0.0, None, context)).context for i in range(2000)]
+    readings = Counter(str(getattr(answer, field)) for answer in answers if answer is not None)
+    assert set(readings) == {truth, read}
+    assert abs(readings[read] / 2000 - 0.4) < 0.045  # 4 standard deviations
+    other = "weather" if field == "road_surface" else "road_surface"
+    # The other field's errors stay uniform over its other labels.
+    assert len({str(getattr(a, other)) for a in answers if a is not None}) == 3
+
+
+def test_a_dry_road_misread_under_snow_as_dry_is_read_as_wet_or_snow() -> None:
+    settings = replace(
+        SurrogateConfig(), road_surface_accuracy=0.5, error_mode=SurrogateErrorMode.SNOW_AS_DRY
+    )
+    surrogate = make_backend(ContextConfig(backend="surrogate", surrogate=settings), seed=4)
+    dry = replace(TRUTH, road_surface=RoadSurface.DRY)
+    readings = Counter(
+        surrogate.infer(ContextRequest(i, 0.0, None, dry)).context.road_surface  # type: ignore[union-attr]
+        for i in range(400)
+    )
+    assert set(readings) == {RoadSurface.DRY, RoadSurface.WET, RoadSurface.SNOW}
 
 
 def test_the_surrogate_draws_depend_on_seed_and_frame_only() -> None:

@@ -35,13 +35,18 @@ def controllers_list(text: str) -> tuple[str, ...]:
 
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options every sweeping command shares (run, reproduce)."""
+    """The options the paper's sweeping commands share (run, reproduce)."""
     parser.add_argument(
         "--context",
         default=None,
         choices=sorted(BACKENDS),
         help="the context backend (default: the configuration's context.backend, classifier)",
     )
+    add_executor_arguments(parser)
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where a sweep runs: executor, workers, Ray address, progress bar."""
     parser.add_argument(
         "--executor",
         type=ExecutorKind,

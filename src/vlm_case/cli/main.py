@@ -25,6 +25,7 @@ from vlm_case.cli import (
     reproduce_cmd,
     route_cmd,
     run_cmd,
+    study_cmd,
     vlm_cmd,
 )
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
@@ -67,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_cmd.register(subparsers)
     experiment_cmd.register(subparsers)
     reproduce_cmd.register(subparsers)
+    study_cmd.register(subparsers)
     config_parser = subparsers.add_parser("config", help="print the resolved configuration")
     add_json_flag(config_parser)
     config_parser.set_defaults(handler=_config_command)

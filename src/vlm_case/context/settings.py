@@ -45,6 +45,14 @@ class SafeguardConfig:
         require_in_range("relax_min_confidence", self.relax_min_confidence, 0.0, 1.0)
 
 
+class SurrogateErrorMode(enum.StrEnum):
+    """Which label a surrogate's wrong reading takes."""
+
+    UNIFORM = "uniform"  # one of the field's other labels, at random
+    SNOW_AS_DRY = "snow_as_dry"  # a wrong surface is dry (snow or wet read as dry)
+    FOG_AS_CLEAR = "fog_as_clear"  # a wrong weather is clear (fog or rain read as clear)
+
+
 @dataclass(frozen=True, slots=True)
 class SurrogateConfig:
     """A stand-in for a VLM: each field right with its measured accuracy, late as measured.
@@ -52,7 +60,8 @@ class SurrogateConfig:
     The defaults are the paper's LoRA-tuned Qwen3-VL-8B on its test set (Table 1: 99.43,
     99.81, 100.00 and 99.05 % per field) and its closed-loop latency (Table C: 1.24-1.30 s
     mean; the test-set mean is 1.18 s). A wrong answer picks one of the field's other labels
-    at random (the paper publishes accuracies, not confusion matrices).
+    at random (the paper publishes accuracies, not confusion matrices), unless
+    ``error_mode`` directs it at the error that matters for safety.
 
     Attributes:
         road_surface_accuracy, weather_accuracy, time_of_day_accuracy,
@@ -61,6 +70,9 @@ class SurrogateConfig:
             floored at ``latency_min_s``).
         latency_min_s: the floor of the latency.
         confidence: the confidence each answer reports for each field.
+        error_mode: ``uniform`` (the default), ``snow_as_dry`` (a wrong surface reading is
+            ``dry`` where the truth is not; a dry road's errors stay uniform) or
+            ``fog_as_clear`` (a wrong weather reading is ``clear`` where the truth is not).
     """
 
     road_surface_accuracy: float = 0.9943
@@ -71,6 +83,7 @@ class SurrogateConfig:
     latency_std_s: float = 0.1
     latency_min_s: float = 0.2
     confidence: float = 0.9
+    error_mode: SurrogateErrorMode = SurrogateErrorMode.UNIFORM
 
     def __post_init__(self) -> None:
         for name in (
@@ -84,6 +97,10 @@ class SurrogateConfig:
         require_non_negative("latency_mean_s", self.latency_mean_s)
         require_non_negative("latency_std_s", self.latency_std_s)
         require_non_negative("latency_min_s", self.latency_min_s)
+        mode: object = self.error_mode  # annotations are promises; check the value
+        if not isinstance(mode, SurrogateErrorMode):
+            known = ", ".join(member.value for member in SurrogateErrorMode)
+            raise ConfigError(f"error_mode: {mode!r} is not one of {known}")
 
 
 class StructuredOutput(enum.StrEnum):

@@ -48,7 +48,8 @@ CONTROLLER_COLOURS = {
 NO_LEAD_CONTROLLERS = ("base-mpc", "fixed-envelope-mpc", "case-mpc")
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -57,11 +58,12 @@ def _pyplot() -> Any:
     return plt
 
 
-def _save(figure: Any, directory: Path, name: str) -> list[Path]:
+def save_figure(figure: Any, directory: Path, name: str) -> list[Path]:
+    """Write ``name``.png (150 dpi) and .pdf into ``directory`` and close the figure."""
     paths = [directory / f"{name}.png", directory / f"{name}.pdf"]
     figure.savefig(paths[0], dpi=150)
     figure.savefig(paths[1])
-    _pyplot().close(figure)
+    pyplot().close(figure)
     return paths
 
 
@@ -97,7 +99,7 @@ def _progress_pct(record: dict[str, Any], s_m: np.ndarray) -> np.ndarray:
 
 def figure5_outcomes(records: list[dict[str, Any]], directory: Path) -> list[Path]:
     """Outcome counts per condition and controller in lead braking."""
-    plt = _pyplot()
+    plt = pyplot()
     conditions = ("C1", "C2", "C3")
     braking = [r for r in records if r["condition"] in conditions]
     controllers = [
@@ -146,7 +148,7 @@ def figure5_outcomes(records: list[dict[str, Any]], directory: Path) -> list[Pat
     figure.legend(handles, names, loc="center right", fontsize=8)
     figure.suptitle("Run outcomes in lead braking by condition and controller")
     figure.tight_layout(rect=(0.0, 0.0, 0.87, 1.0))
-    return _save(figure, directory, "figure5_lead_brake_outcomes")
+    return save_figure(figure, directory, "figure5_lead_brake_outcomes")
 
 
 def figure6_trajectories(
@@ -154,7 +156,7 @@ def figure6_trajectories(
 ) -> list[Path]:
     """Trajectories under snow in lead braking, straightened along the lane: the lateral
     offset (top) and the speed (bottom) against the distance from where the lead brakes."""
-    plt = _pyplot()
+    plt = pyplot()
     panels = [
         (town, speed)
         for town in TOWN_SPEEDS_KPH
@@ -203,7 +205,7 @@ def figure6_trajectories(
         "on the edge dotted"
     )
     figure.tight_layout()
-    return _save(figure, directory, "figure6_lead_brake_snow_trajectories")
+    return save_figure(figure, directory, "figure6_lead_brake_snow_trajectories")
 
 
 def _trace_grid(
@@ -218,7 +220,7 @@ def _trace_grid(
 ) -> list[Path]:
     """Traces of ``column`` along the route: one panel per (town, speed, title), one line per
     (condition, controller, label)."""
-    plt = _pyplot()
+    plt = pyplot()
     panels = [
         (town, speed, title)
         for town, speed, title in panels
@@ -251,7 +253,7 @@ def _trace_grid(
     axes.flat[0].legend(fontsize=7)
     figure.suptitle(labels[1])
     figure.tight_layout()
-    return _save(figure, *output)
+    return save_figure(figure, *output)
 
 
 def figure7_snow_speed(
@@ -281,7 +283,7 @@ def figure8_following_gap(
 ) -> list[Path]:
     """The following gap along the route as visibility falls: a figure per town at its top
     speed, a panel per controller, a line per condition."""
-    plt = _pyplot()
+    plt = pyplot()
     written: list[Path] = []
     for town in TOWN_SPEEDS_KPH:
         speed = _top_speed(records, "L1", town)
@@ -316,7 +318,7 @@ def figure8_following_gap(
         axes[-1].legend(fontsize=7)
         figure.suptitle(f"Following gap under falling visibility, {town} at {speed:.0f} km/h")
         figure.tight_layout()
-        written += _save(figure, directory, f"figure8_constant_lead_gap_{town}")
+        written += save_figure(figure, directory, f"figure8_constant_lead_gap_{town}")
     return written
 
 

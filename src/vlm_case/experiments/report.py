@@ -22,6 +22,7 @@ from vlm_case import __version__
 from vlm_case.config import VlmCaseConfig, dump_config
 from vlm_case.experiments.aggregate import LANE_KEEPING_FAILURES, by_cell
 from vlm_case.experiments.perception_table import table1_markdown
+from vlm_case.experiments.studies.report_section import study_sections
 from vlm_case.experiments.tables import (
     CONDITION_LABELS,
     CONTROLLER_LABELS,
@@ -416,5 +417,8 @@ def write_report(
         "```",
         "",
     ]
+    # The studies' sections (``vlm-case study ... --report``) outlive a rewrite.
+    for section in study_sections(result.report):
+        lines += [section, ""]
     result.report.write_text("\n".join(lines), encoding="utf-8")
     return result.report

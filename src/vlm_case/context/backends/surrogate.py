@@ -1,7 +1,8 @@
 """The surrogate: a VLM's measured per-field accuracy and latency, sampled around the truth.
 
 For perception-error studies without a model: each field of the true context is kept with
-its accuracy and otherwise replaced by one of the field's other labels, at random. The draws
+its accuracy and otherwise replaced by one of the field's other labels, at random, or by the
+one label its error mode names (snow read as dry, fog read as clear). The draws
 of frame ``i`` come from ``default_rng([seed, i])``, so a run is the same for its seed
 whatever order or thread the frames are read in.
 """
@@ -14,8 +15,14 @@ from typing import Any
 import numpy as np
 
 from vlm_case.context.backends.base import BackendAnswer, ContextRequest
-from vlm_case.context.labels import FIELD_TYPES, SceneContext
-from vlm_case.context.settings import SurrogateConfig
+from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext, Weather
+from vlm_case.context.settings import SurrogateConfig, SurrogateErrorMode
+
+DIRECTED_ERRORS: dict[SurrogateErrorMode, tuple[str, object]] = {
+    SurrogateErrorMode.SNOW_AS_DRY: ("road_surface", RoadSurface.DRY),
+    SurrogateErrorMode.FOG_AS_CLEAR: ("weather", Weather.CLEAR),
+}
+"""The field each directed error mode misreads, and the label it reads instead."""
 
 
 class SurrogateBackend:
@@ -51,10 +58,14 @@ class SurrogateBackend:
     def infer(self, request: ContextRequest) -> BackendAnswer:
         """The truth with each field wrong as often as measured."""
         rng = np.random.default_rng([self._seed, request.frame_id])
+        directed = DIRECTED_ERRORS.get(self.config.error_mode)
         changes: dict[str, Any] = {}
         for name, kind in FIELD_TYPES.items():
             true = getattr(request.truth, name)
             if rng.random() >= self._accuracy[name]:
+                if directed is not None and directed[0] == name and true is not directed[1]:
+                    changes[name] = directed[1]
+                    continue
                 others = [label for label in kind if label is not true]
                 changes[name] = others[int(rng.integers(len(others)))]
         context: SceneContext = replace(request.truth, **changes)

@@ -22,6 +22,7 @@ Free decoding (:func:`free_answer`) is greedy generation; its text goes through 
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,6 +44,20 @@ class ConstrainedReading:
         return {name: self.probabilities[name][self.labels[name]] for name in FIELD_NAMES}
 
 
+def _cache_keyword(model: Any) -> str:
+    """The forward keyword of the key-value cache: ``cache`` in newer transformers 5
+    releases (5.27 has it), ``past_key_values`` in older ones (5.23; deprecated since, to be
+    removed in 5.40)."""
+    base = model.get_base_model() if hasattr(model, "get_base_model") else model
+    parameters = inspect.signature(type(base).forward).parameters
+    return "cache" if "cache" in parameters else "past_key_values"
+
+
+def _returned_cache(output: Any) -> Any:
+    cache = getattr(output, "cache", None)
+    return cache if cache is not None else output.past_key_values
+
+
 def _common_prefix(first: list[int], second: list[int]) -> int:
     count = 0
     for a, b in zip(first, second, strict=False):
@@ -61,8 +76,9 @@ class _AnswerCursor:
         self.model = model
         self.device = next(model.parameters()).device
         moved = {key: value.to(self.device) for key, value in inputs.items()}
+        self.keyword = _cache_keyword(model)
         output = model(**moved, use_cache=True, logits_to_keep=1)
-        self.cache = output.past_key_values
+        self.cache = _returned_cache(output)
         self.fed: list[int] = []
         # next_logprobs[i]: the log-probabilities of the token after i answer tokens.
         self.next_logprobs = [torch.log_softmax(output.logits[0, -1].float(), dim=-1)]
@@ -92,7 +108,8 @@ class _AnswerCursor:
         self.cache.batch_repeat_interleave(len(rests))
         # Padding sits after each row's own tokens, so under the causal mask it never
         # affects their logits.
-        logits = self.model(input_ids=batch, past_key_values=self.cache, use_cache=True).logits
+        cached = {self.keyword: self.cache}
+        logits = self.model(input_ids=batch, use_cache=True, **cached).logits
         logprobs = torch.log_softmax(logits.float(), dim=-1)
         first = self.next_logprobs[-1]
         scores = []
