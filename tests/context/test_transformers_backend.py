@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -67,6 +68,36 @@ def test_fitted_images_keep_to_the_pixel_cap_and_the_patch_grid(
     assert fitted_w * fitted_h <= max(max_pixels, factor * factor)
 
 
+def _whole_sequence_scores(
+    backend: Any, inputs: dict[str, Any], candidates: list[list[int]], shared: int
+) -> list[float]:
+    """Each candidate's log-probability after its first ``shared`` tokens, from one plain
+    forward pass over the prompt and the whole candidate (no cache)."""
+    import torch
+
+    prompt_length = inputs["input_ids"].shape[1]
+    scores = []
+    for tokens in candidates:
+        ids = torch.cat([inputs["input_ids"], torch.tensor([tokens])], dim=1)
+        types = torch.zeros((1, len(tokens)), dtype=torch.long)
+        with torch.no_grad():
+            logits = backend.model(
+                input_ids=ids,
+                attention_mask=torch.ones_like(ids),
+                mm_token_type_ids=torch.cat([inputs["mm_token_type_ids"], types], 1),
+                pixel_values=inputs["pixel_values"],
+                image_grid_thw=inputs["image_grid_thw"],
+            ).logits[0]
+        logprobs = torch.log_softmax(logits.float(), dim=-1)
+        scores.append(
+            sum(
+                float(logprobs[prompt_length + j - 1, tokens[j]])
+                for j in range(shared, len(tokens))
+            )
+        )
+    return scores
+
+
 def test_constrained_scores_equal_whole_sequence_scores(backend) -> None:  # type: ignore[no-untyped-def]
     """The cached, batched label scoring gives each field the probabilities a plain forward
     pass over the prompt and each whole candidate answer gives."""
@@ -76,7 +107,6 @@ def test_constrained_scores_equal_whole_sequence_scores(backend) -> None:  # typ
 
     inputs = backend.processor.encode(_frame(1), backend.prompt)
     reading = constrained_answer(backend.model, backend.processor, inputs)
-    prompt_length = inputs["input_ids"].shape[1]
     end = backend.processor.end_of_turn_id
     chosen: list[str] = []
     for index, name in enumerate(FIELD_NAMES):
@@ -88,36 +118,34 @@ def test_constrained_scores_equal_whole_sequence_scores(backend) -> None:  # typ
         shared = 0
         while all(len(c) > shared and c[shared] == candidates[0][shared] for c in candidates):
             shared += 1
-        scores = []
-        for tokens in candidates:
-            ids = torch.cat([inputs["input_ids"], torch.tensor([tokens])], dim=1)
-            with torch.no_grad():
-                logits = backend.model(
-                    input_ids=ids,
-                    attention_mask=torch.ones_like(ids),
-                    mm_token_type_ids=torch.cat(
-                        [
-                            inputs["mm_token_type_ids"],
-                            torch.zeros((1, len(tokens)), dtype=torch.long),
-                        ],
-                        1,
-                    ),
-                    pixel_values=inputs["pixel_values"],
-                    image_grid_thw=inputs["image_grid_thw"],
-                ).logits[0]
-            logprobs = torch.log_softmax(logits.float(), dim=-1)
-            scores.append(
-                sum(
-                    float(logprobs[prompt_length + j - 1, tokens[j]])
-                    for j in range(shared, len(tokens))
-                )
-            )
+        scores = _whole_sequence_scores(backend, inputs, candidates, shared)
         expected = torch.softmax(torch.tensor(scores, dtype=torch.float64), dim=0).tolist()
         got = [reading.probabilities[name][label] for label in field_labels(index)]
         assert got == pytest.approx(expected, abs=1e-4)
         assert reading.labels[name] == field_labels(index)[int(np.argmax(expected))]
         chosen.append(reading.labels[name])
     assert parse_context(reading.text).to_json_dict() == reading.labels
+
+
+def test_candidates_that_leave_the_cached_tokens_rewind_the_cache(backend) -> None:  # type: ignore[no-untyped-def]
+    """A tokenizer may tokenize a longer answer differently before the point already
+    cached: the cursor cuts its cache back and still scores exactly."""
+    import torch
+
+    from vlm_case.context.backends.vlm_decoding import _AnswerCursor
+
+    inputs = backend.processor.encode(_frame(2), backend.prompt)
+    with torch.inference_mode():
+        cursor = _AnswerCursor(backend.model, inputs)
+        first = [[40, 41, 42, 43], [40, 41, 44]]
+        best, _ = cursor.choose(first, pad_id=0)
+        assert cursor.fed == first[best]
+        # Diverging after the first token: two fed tokens are dropped.
+        second = [[40, 50, 51], [40, 52, 53, 54, 55], [40, 56]]
+        _, scores = cursor.choose(second, pad_id=0)
+        assert cursor.fed[0] == 40
+        assert cursor.cache.get_seq_length() == inputs["input_ids"].shape[1] + len(cursor.fed)
+    assert scores == pytest.approx(_whole_sequence_scores(backend, inputs, second, 1), abs=1e-4)
 
 
 def test_every_constrained_answer_is_a_valid_context(backend) -> None:  # type: ignore[no-untyped-def]

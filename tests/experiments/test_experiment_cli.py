@@ -15,6 +15,7 @@ from vlm_case.experiments.catalogue import paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs, plan_user_scenarios
 from vlm_case.experiments.scenario_file import load_scenarios
 from vlm_case.experiments.store import ResultStore
+from vlm_case.experiments.studies.report_section import write_section
 
 
 def _last_json(capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
@@ -175,10 +176,15 @@ def test_reproduce_writes_the_report_and_resumes(
     assert "vlm-case classifier" in report  # Table 1 scored the embedded model
     assert (out / "tables" / "table1_context.tex").is_file()
     assert (out / "figures" / "figure5_lead_brake_outcomes.png").is_file()
+    # A study's section (vlm-case study ... --report) outlives the report's rewrite.
+    write_section(out / "REPORT.md", "perception", "## A study\n\nits findings")
     assert main(args) == 0
     again = _last_json(capsys)
     assert again["executed"] == 0
     assert again["skipped"] == 2
+    rewritten = (out / "REPORT.md").read_text(encoding="utf-8")
+    assert rewritten.count("<!-- study:perception -->") == 1
+    assert "its findings" in rewritten
 
 
 @pytest.mark.parametrize(

@@ -21,9 +21,7 @@ steps at 1e-4 with a batch of one frame accumulated over eight, loss on the answ
 
 from __future__ import annotations
 
-import json
 import math
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -36,12 +34,19 @@ from vlm_case.context.backends.vlm_model import VlmProcessor, load_model, load_p
 from vlm_case.context.settings import TransformersConfig
 from vlm_case.dataset.records import LabelledFrame, load_split
 from vlm_case.perception.evaluate import evaluate, read_frame_image
+from vlm_case.perception.finetune_folder import (
+    FORMAT,
+    RUN_FILE,
+    append_history,
+    load_last,
+    prepare_out,
+    replace_folder,
+    save_last,
+    write_json,
+)
 from vlm_case.perception.lora_targets import lora_target_modules
 from vlm_case.perception.vlm_examples import training_example
 from vlm_case.validation import ConfigError, InvalidInputError, UnavailableError
-
-RUN_FILE = "finetune.json"
-FORMAT = "vlm-case-finetune"
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,56 +151,6 @@ def _identity(model: str, data: Path, settings: FinetuneSettings) -> dict[str, A
     return {"format": FORMAT, "model": model, "data": str(Path(data).resolve()), **asdict(settings)}
 
 
-def _prepare_out(out: Path, identity: dict[str, Any], overwrite: bool) -> bool:
-    """Make ``out`` ready; True if a run there is to be resumed."""
-    run_file = out / RUN_FILE
-    if out.exists() and overwrite:
-        if any(out.iterdir()) and not run_file.is_file():
-            raise InvalidInputError(f"{out}: not a fine-tuning folder; refusing to delete it")
-        shutil.rmtree(out)
-    if out.exists() and any(out.iterdir()):
-        try:
-            stored = json.loads(run_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            raise InvalidInputError(
-                f"{out}: not empty and not a fine-tuning folder; choose another --out"
-            ) from None
-        if stored.get("identity") != identity:
-            changed = sorted(
-                key
-                for key in set(identity) | set(stored.get("identity", {}))
-                if stored.get("identity", {}).get(key) != identity.get(key)
-            )
-            raise InvalidInputError(
-                f"{out} holds a fine-tuning run with other settings ({', '.join(changed)}); "
-                "use --overwrite to start again or another --out"
-            )
-        return (out / "last" / "trainer.pt").is_file()
-    out.mkdir(parents=True, exist_ok=True)
-    _write_json(run_file, {"identity": identity, "status": "running"})
-    return False
-
-
-def _write_json(path: Path, value: dict[str, Any]) -> None:
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(json.dumps(value, indent=2) + "\n", encoding="utf-8")
-    partial.replace(path)
-
-
-def _replace_folder(target: Path, write: Any) -> None:
-    """Write a folder through ``write(staging)`` and swap it in (never half written)."""
-    staging = target.with_name(f".{target.name}.partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    write(staging)
-    old = target.with_name(f".{target.name}.old")
-    shutil.rmtree(old, ignore_errors=True)
-    if target.exists():
-        target.rename(old)
-    staging.rename(target)
-    shutil.rmtree(old, ignore_errors=True)
-
-
 def _quantization(settings: FinetuneSettings, torch: Any) -> Any:
     if not settings.quantize_4bit:
         return None
@@ -292,14 +247,14 @@ def finetune(
     if not train_frames or not val_frames:
         raise InvalidInputError(f"{data}: the train and val splits must hold frames")
     identity = _identity(model_id, data, settings)
-    resume = _prepare_out(Path(out), identity, overwrite)
+    resume = prepare_out(Path(out), identity, overwrite)
     processor = load_processor(model_id, settings.max_pixels)
     model = _adapted_model(model_id, settings, torch)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=settings.learning_rate, weight_decay=0.0)
     step, best_step, best_accuracy, history = 0, 0, -1.0, []
     if resume:
-        step, best_step, best_accuracy = _load_last(Path(out), model, optimizer, torch)
+        step, best_step, best_accuracy = load_last(Path(out), model, optimizer, torch)
     resumed_from = step
     device = next(model.parameters()).device
     model.train()
@@ -329,11 +284,11 @@ def finetune(
             record["val_all_fields_accuracy"] = accuracy
             if accuracy > best_accuracy:
                 best_step, best_accuracy = step, accuracy
-                _replace_folder(Path(out) / "best", model.save_pretrained)
+                replace_folder(Path(out) / "best", model.save_pretrained)
             # History first: lines past the checkpoint are dropped when resuming.
-            _append_history(Path(out), history)
+            append_history(Path(out), history)
             history = []
-            _save_last(Path(out), model, optimizer, step, best_step, best_accuracy, torch)
+            save_last(Path(out), model, optimizer, step, best_step, best_accuracy, torch)
         _report(
             progress,
             settings,
@@ -355,7 +310,7 @@ def finetune(
         final_loss,
         time.perf_counter() - started,
     )
-    _write_json(
+    write_json(
         Path(out) / RUN_FILE,
         {
             "identity": identity,
@@ -368,54 +323,6 @@ def finetune(
         },
     )
     return report
-
-
-def _append_history(out: Path, records: list[dict[str, Any]]) -> None:
-    with (out / "history.jsonl").open("a", encoding="utf-8") as stream:
-        for record in records:
-            stream.write(json.dumps(record) + "\n")
-
-
-def _save_last(
-    out: Path, model: Any, optimizer: Any, step: int, best_step: int, best: float, torch: Any
-) -> None:
-    def write(folder: Path) -> None:
-        model.save_pretrained(folder)
-        state = {
-            "step": step,
-            "best_step": best_step,
-            "best": best,
-            "optimizer": optimizer.state_dict(),
-        }
-        torch.save(state, folder / "trainer.pt")
-
-    _replace_folder(out / "last", write)
-
-
-def _load_last(out: Path, model: Any, optimizer: Any, torch: Any) -> tuple[int, int, float]:
-    from peft import set_peft_model_state_dict
-    from safetensors.torch import load_file
-
-    folder = out / "last"
-    try:
-        state = torch.load(folder / "trainer.pt", map_location="cpu", weights_only=True)
-        weights = load_file(str(folder / "adapter_model.safetensors"))
-    except (OSError, RuntimeError, ValueError) as error:
-        raise InvalidInputError(
-            f"{folder}: cannot resume from it ({error}); use --overwrite"
-        ) from None
-    set_peft_model_state_dict(model, weights)
-    optimizer.load_state_dict(state["optimizer"])
-    # Lines after the checkpoint belong to steps that will be run again.
-    history = out / "history.jsonl"
-    if history.exists():
-        kept = [
-            line
-            for line in history.read_text(encoding="utf-8").splitlines()
-            if line.strip() and json.loads(line)["step"] <= state["step"]
-        ]
-        history.write_text("".join(f"{line}\n" for line in kept), encoding="utf-8")
-    return int(state["step"]), int(state["best_step"]), float(state["best"])
 
 
 def _report(
@@ -463,7 +370,7 @@ def merge_adapter(model_id: str, adapter: Path, out: Path, device: str = "cpu") 
         processor.image_processor.save_pretrained(folder)
 
     try:
-        _replace_folder(Path(out), write)
+        replace_folder(Path(out), write)
     except OSError as error:
         raise BackendError(f"cannot write the merged model to {out}: {error}") from None
     return Path(out)

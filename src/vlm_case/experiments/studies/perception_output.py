@@ -25,6 +25,7 @@ from vlm_case.experiments.studies.report_section import write_section
 from vlm_case.experiments.sweep import SweepSummary, run_sweep
 
 STUDY = "perception"
+MODE_COLOURS = {"uniform": "#2166ac", "snow_as_dry": "#b2182b", "fog_as_clear": "#762a83"}
 MODE_LABELS = {
     "uniform": "uniform errors",
     "snow_as_dry": "surface read as dry",
@@ -198,14 +199,17 @@ def write_figures(results: list[CellResult], directory: Path) -> list[Path]:
                     for c in points
                 ]
                 ys = [c.success_pct for c in points]
-                low = [c.success_pct - 100 * c.success_ci[0] for c in points]
-                high = [100 * c.success_ci[1] - c.success_pct for c in points]
+                # Clipped at 0: the interval's bounds carry rounding at 0 % and 100 %.
+                low = [max(0.0, c.success_pct - 100 * c.success_ci[0]) for c in points]
+                high = [max(0.0, 100 * c.success_ci[1] - c.success_pct) for c in points]
                 axis.errorbar(
                     xs,
                     ys,
                     yerr=[low, high],
+                    color=MODE_COLOURS[mode],
                     marker="o" if safeguard else "s",
                     linestyle="-" if safeguard else "--",
+                    alpha=0.9,
                     capsize=3,
                     label=f"{MODE_LABELS[mode]}, safeguard {'on' if safeguard else 'off'}",
                 )
@@ -215,8 +219,8 @@ def write_figures(results: list[CellResult], directory: Path) -> list[Path]:
             axis.grid(alpha=0.3)
             if sweep == "accuracy":
                 axis.invert_xaxis()
+            axis.legend(fontsize=6, loc="lower left")
         axes[0][0].set_ylabel("success (%)")
-        axes[0][-1].legend(fontsize=7, loc="lower left")
         figure.tight_layout()
         paths += save_figure(figure, directory, f"perception_{sweep}")
     return paths
