@@ -4,7 +4,9 @@ The loop makes a feed only for a backend that reads images, so a run with the or
 surrogate never makes an OpenGL context; a feed makes its renderer at once, so a machine
 that cannot render says so before the run starts. Frames show the scenario's CARLA-style
 conditions with the seed's appearance nuisances (asphalt tint, roadside density, camera
-shake, ...), the road as driven and the lead where it is.
+shake, ...), the road as driven, a surface that changes along the road drawn where it
+changes (so the camera sees the change ahead before the wheels reach it), and the lead where
+it is.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.sim.camera.appearance import Appearance, appearance_for
+from vlm_case.sim.camera.appearance import Appearance, appearance_for, with_surfaces
 from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
 from vlm_case.sim.camera.scene import TOWN_LAYOUTS, SceneLayout
 from vlm_case.sim.route import Route
@@ -52,6 +54,14 @@ class CameraFeed:
         self._appearance: Appearance = appearance_for(
             scenario.conditions, np.random.default_rng([seed, 1])
         )
+        profile = scenario.surfaces
+        if profile is not None and len(set(profile.surfaces)) > 1:
+            # The surface changes along the road are drawn where they are, so the camera
+            # sees a change ahead before the wheels reach it. A road of one surface keeps
+            # the conditions' own look (the frames the classifier was trained on).
+            self._appearance = with_surfaces(
+                self._appearance, profile, np.random.default_rng([seed, 2])
+            )
         self._layout: SceneLayout = TOWN_LAYOUTS.get(scenario.town, SceneLayout())
         try:
             self._renderer: Renderer | None = Renderer(*size)

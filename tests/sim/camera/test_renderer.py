@@ -9,18 +9,21 @@ from typing import Any
 import numpy as np
 import pytest
 
-from vlm_case.sim.camera.appearance import Appearance, appearance_for
+from vlm_case.context.labels import RoadSurface
+from vlm_case.sim.camera.appearance import Appearance, appearance_for, with_surfaces
 from vlm_case.sim.camera.mount import camera_pose, project_points
 from vlm_case.sim.camera.renderer import Renderer, RendererUnavailableError
 from vlm_case.sim.camera.scene import SceneLayout
 from vlm_case.sim.camera.weather import (
     CLEAR_NIGHT,
     CLEAR_NOON,
+    HARD_RAIN_NOON,
     HEAVY_FOG_NOON,
     CarlaConditions,
     VehicleLights,
 )
 from vlm_case.sim.route import load_route
+from vlm_case.sim.surfaces import SurfaceProfile
 from vlm_case.validation import InvalidInputError
 
 ROUTE = load_route("town04")
@@ -204,3 +207,48 @@ def test_reused_buffers_grow_and_give_the_same_frame_as_a_fresh_renderer(
         expected_after = fresh.render(ROUTE, S_M + 50, appearance, seed=3)
     for got, expected in ((grown, expected_grown), (after, expected_after)):
         assert np.abs(got.image.astype(int) - expected.image.astype(int)).mean() < 0.5
+
+
+def _lane_centre_luma(
+    renderer: Renderer, appearance: Appearance, ahead_m: np.ndarray
+) -> np.ndarray:
+    """The luminance of the ego lane's centre (a wheel track's inside) at distances ahead."""
+    frame = renderer.render(ROUTE, S_M, appearance, seed=1)
+    luma = frame.image.astype(float) @ LUMA
+    s = S_M + ahead_m
+    x, y = ROUTE.position_at(s)
+    points = np.c_[x, y, np.zeros_like(s)]
+    u, v, ahead = project_points(points, frame.pose, frame.mount, 320, 180)
+    assert ahead.all()
+    return np.asarray(luma[np.round(v).astype(int), np.round(u).astype(int)])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_surface_change_ahead_is_drawn_where_it_begins(renderer: Renderer, seed: int) -> None:
+    """Dry to snow 20 m ahead: the road is white past the change and as dry before it."""
+    steady = _appearance(CLEAR_NOON, seed, jitter_rad=(0.0, 0.0, 0.0), roadside_density=0.0)
+    change = SurfaceProfile((0.0, S_M + 20.0), (RoadSurface.DRY, RoadSurface.SNOW))
+    shown = with_surfaces(steady, change, np.random.default_rng(seed))
+    near, far = np.array([6.0, 8.0, 10.0]), np.array([28.0, 34.0, 40.0])
+    dry_near = _lane_centre_luma(renderer, steady, near)
+    dry_far = _lane_centre_luma(renderer, steady, far)
+    assert np.allclose(_lane_centre_luma(renderer, shown, near), dry_near, atol=2.0)
+    assert np.all(_lane_centre_luma(renderer, shown, far) > dry_far + 40.0)
+
+
+def test_surfaces_of_one_kind_keep_the_conditions_look_and_others_are_removed() -> None:
+    wet = appearance_for(HARD_RAIN_NOON, np.random.default_rng(1))
+    to_dry = with_surfaces(
+        wet,
+        SurfaceProfile((0.0, 400.0), (RoadSurface.WET, RoadSurface.DRY)),
+        np.random.default_rng(2),
+    )
+    assert to_dry.wetness == wet.wetness  # the wet stretch looks as the conditions say
+    assert to_dry.wet_spans_m == ((-np.inf, 400.0),)
+    assert (to_dry.snow, to_dry.snow_spans_m) == (0.0, ())
+    many = SurfaceProfile(
+        tuple(float(10 * i) for i in range(10)),
+        tuple(RoadSurface.SNOW if i % 2 else RoadSurface.DRY for i in range(10)),
+    )
+    with pytest.raises(ValueError, match="at most 4"):
+        with_surfaces(wet, many, np.random.default_rng(2))

@@ -13,7 +13,7 @@ Two steps, both seeded:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from vlm_case.context.labels import (
     Weather,
 )
 from vlm_case.sim.camera.weather import CarlaConditions, VehicleLights
+from vlm_case.sim.surfaces import SurfaceProfile
 
 Rgb = tuple[float, float, float]
 
@@ -59,6 +60,8 @@ class Appearance:
     jitter_rad: tuple[float, float, float]
     texture_seed: float
     night: bool
+    snow_spans_m: tuple[tuple[float, float], ...] = ()
+    wet_spans_m: tuple[tuple[float, float], ...] = ()
 
 
 def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
@@ -181,4 +184,55 @@ def appearance_for(conditions: CarlaConditions, rng: np.random.Generator) -> App
         ),
         texture_seed=_uniform(rng, 0.0, 100.0),
         night=day < 0.5,
+    )
+
+
+MAX_SURFACE_SPANS = 4
+"""The most stretches of one surface a frame can show (the shader's uniform arrays)."""
+
+
+def with_surfaces(
+    appearance: Appearance, profile: SurfaceProfile, rng: np.random.Generator
+) -> Appearance:
+    """``appearance`` with the road's snow and wetness drawn only where ``profile`` puts them.
+
+    The stretches of snow and of wet road become the appearance's spans (course arc length);
+    a surface the conditions did not show gets its look drawn from ``rng`` (snow cover
+    0.75-1, or wetness 0.6-1 with puddles), and one the profile never has is removed. The
+    appearance's other draws are untouched, so a frame without a profile is as before.
+
+    Raises:
+        ValueError: the profile has more than :data:`MAX_SURFACE_SPANS` stretches of one
+            surface.
+    """
+    ends = (*profile.starts_m[1:], math.inf)
+    spans: dict[RoadSurface, list[tuple[float, float]]] = {
+        RoadSurface.SNOW: [],
+        RoadSurface.WET: [],
+    }
+    for start, end, surface in zip(profile.starts_m, ends, profile.surfaces, strict=True):
+        if surface in spans:
+            spans[surface].append((-math.inf if start <= 0.0 else start, end))
+    for surface, found in spans.items():
+        if len(found) > MAX_SURFACE_SPANS:
+            raise ValueError(
+                f"surfaces: {len(found)} stretches of {surface}; a frame shows at most "
+                f"{MAX_SURFACE_SPANS}"
+            )
+    snow, wetness, puddles = appearance.snow, appearance.wetness, appearance.puddles
+    if not spans[RoadSurface.SNOW]:
+        snow = 0.0
+    elif snow == 0.0:
+        snow = _uniform(rng, 0.75, 1.0)
+    if not spans[RoadSurface.WET]:
+        wetness = puddles = 0.0
+    elif wetness < 0.6:
+        wetness, puddles = _uniform(rng, 0.6, 1.0), _uniform(rng, 0.2, 0.9)
+    return replace(
+        appearance,
+        snow=snow,
+        wetness=wetness,
+        puddles=puddles,
+        snow_spans_m=tuple(spans[RoadSurface.SNOW]),
+        wet_spans_m=tuple(spans[RoadSurface.WET]),
     )

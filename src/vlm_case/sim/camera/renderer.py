@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.sim.camera import shaders
-from vlm_case.sim.camera.appearance import Appearance
+from vlm_case.sim.camera.appearance import MAX_SURFACE_SPANS, Appearance
 from vlm_case.sim.camera.mount import (
     CameraMount,
     CameraPose,
@@ -256,6 +256,10 @@ class Renderer:
             "u_wetness": a.wetness,
             "u_puddles": a.puddles,
             "u_snow": a.snow,
+            "u_snow_spans": _span_uniform(a.snow_spans_m),
+            "u_snow_span_count": len(a.snow_spans_m),
+            "u_wet_spans": _span_uniform(a.wet_spans_m),
+            "u_wet_span_count": len(a.wet_spans_m),
             "u_head_position": tuple(pose.position - np.array([0.0, 0.0, 0.9])),
             "u_head_direction": tuple(head_direction),
             "u_head": (a.headlight, reach),
@@ -382,6 +386,14 @@ def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) 
         else:
             formats.append(f"{4 * floats}x")
     return (buffer, " ".join(formats) + "/i", *names)
+
+
+def _span_uniform(spans: tuple[tuple[float, float], ...]) -> list[tuple[float, float]]:
+    """Stretches as the shader's four (from, to) pairs: padded, infinities as +-1e9 m."""
+    if len(spans) > MAX_SURFACE_SPANS:
+        raise ValueError(f"at most {MAX_SURFACE_SPANS} stretches of one surface, got {len(spans)}")
+    padding = [(0.0, 0.0)] * (MAX_SURFACE_SPANS - len(spans))
+    return [(max(start, -1e9), min(end, 1e9)) for start, end in spans] + padding
 
 
 def _set_uniforms(program: Any, values: dict[str, Any]) -> None:

@@ -88,6 +88,10 @@ uniform float u_seed;
 uniform float u_wetness;
 uniform float u_puddles;
 uniform float u_snow;
+uniform vec2 u_snow_spans[4];    // course arc lengths (from, to) of snow; none: everywhere
+uniform int u_snow_span_count;
+uniform vec2 u_wet_spans[4];     // the same for the wet road
+uniform int u_wet_span_count;
 uniform vec3 u_head_position;
 uniform vec3 u_head_direction;
 uniform vec2 u_head;             // intensity, range (m)
@@ -107,6 +111,18 @@ float noise(vec2 p) {
     f = f * f * (3.0 - 2.0 * f);
     return mix(mix(hash(i), hash(i + vec2(1.0, 0.0)), f.x),
                mix(hash(i + vec2(0.0, 1.0)), hash(i + vec2(1.0, 1.0)), f.x), f.y);
+}
+
+// 1 on the stretches given (0.5 at a boundary, over 3 m), everywhere when none is.
+float on_spans(vec2 spans[4], int count, float s) {
+    if (count == 0) return 1.0;
+    float inside = 0.0;
+    for (int i = 0; i < 4; ++i) {
+        float here = smoothstep(spans[i].x - 1.5, spans[i].x + 1.5, s)
+            * (1.0 - smoothstep(spans[i].y - 1.5, spans[i].y + 1.5, s));
+        inside = max(inside, i < count ? here : 0.0);
+    }
+    return inside;
 }
 
 void main() {
@@ -144,16 +160,18 @@ void main() {
     vec3 slush = vec3(0.3, 0.31, 0.33) * (0.8 + 0.4 * grain);
     vec3 covered = mix(snow, slush, rut * road) ;
     covered = mix(covered, vec3(0.75), marking * 0.15);
-    float cover = u_snow * mix(1.0, smoothstep(0.1, 0.6, normal.z), object);
+    float snow_here = u_snow * on_spans(u_snow_spans, u_snow_span_count, sd.x);
+    float cover = snow_here * mix(1.0, smoothstep(0.1, 0.6, normal.z), object);
     albedo = mix(albedo, covered, cover);
-    specular += 0.25 * u_snow * rut * road;
+    specular += 0.25 * snow_here * rut * road;
 #endif
 
 #ifdef WET
     // Wet: darker surfaces, glossy road with puddles.
     float puddle = smoothstep(0.55, 0.75, patches + 0.35 * u_puddles);
-    albedo *= mix(1.0, 0.55, u_wetness * (1.0 - object));
-    specular += u_wetness * road * (0.35 + 0.65 * puddle);
+    float wet_here = u_wetness * on_spans(u_wet_spans, u_wet_span_count, sd.x);
+    albedo *= mix(1.0, 0.55, wet_here * (1.0 - object));
+    specular += wet_here * road * (0.35 + 0.65 * puddle);
 #endif
 
     vec3 to_camera = u_camera - v_world;
