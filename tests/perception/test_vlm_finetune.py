@@ -235,36 +235,15 @@ def test_other_settings_or_a_foreign_folder_are_refused(
     shutil.rmtree(out)
 
 
+@pytest.mark.parametrize(("extra", "named"), [(["--steps", "0"], "steps"), ([], "train.jsonl")])
 def test_bad_arguments_exit_2(
-    tiny_vlm: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tiny_vlm: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    named: str,
 ) -> None:
-    code = main(
-        [
-            "vlm",
-            "finetune",
-            "--model",
-            str(tiny_vlm),
-            "--data",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "o"),
-            "--steps",
-            "0",
-        ]
-    )
-    assert code == 2
-    assert "steps" in capsys.readouterr().err
-    code = main(
-        [
-            "vlm",
-            "finetune",
-            "--model",
-            str(tiny_vlm),
-            "--data",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "o"),
-        ]
-    )
-    assert code == 2
-    assert "train.jsonl" in capsys.readouterr().err
+    out = str(tmp_path / "o")
+    argv = ["vlm", "finetune", "--model", str(tiny_vlm), "--data", str(tmp_path), "--out", out]
+    assert main([*argv, *extra]) == 2
+    assert named in capsys.readouterr().err

@@ -103,6 +103,15 @@ class SurrogateConfig:
             raise ConfigError(f"error_mode: {mode!r} is not one of {known}")
 
 
+SURROGATE_ACCURACY_FIELDS: dict[str, str] = {
+    "road_surface": "road_surface_accuracy",
+    "weather": "weather_accuracy",
+    "time_of_day": "time_of_day_accuracy",
+    "illumination_assistance": "illumination_accuracy",
+}
+"""Each context field and the :class:`SurrogateConfig` attribute holding its accuracy."""
+
+
 class StructuredOutput(enum.StrEnum):
     """How a server is asked to keep to the answer's JSON schema."""
 

@@ -16,7 +16,11 @@ import numpy as np
 
 from vlm_case.context.backends.base import BackendAnswer, ContextRequest
 from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext, Weather
-from vlm_case.context.settings import SurrogateConfig, SurrogateErrorMode
+from vlm_case.context.settings import (
+    SURROGATE_ACCURACY_FIELDS,
+    SurrogateConfig,
+    SurrogateErrorMode,
+)
 
 DIRECTED_ERRORS: dict[SurrogateErrorMode, tuple[str, object]] = {
     SurrogateErrorMode.SNOW_AS_DRY: ("road_surface", RoadSurface.DRY),
@@ -39,10 +43,8 @@ class SurrogateBackend:
         self.config = config
         self._seed = seed
         self._accuracy = {
-            "road_surface": config.road_surface_accuracy,
-            "weather": config.weather_accuracy,
-            "time_of_day": config.time_of_day_accuracy,
-            "illumination_assistance": config.illumination_accuracy,
+            name: float(getattr(config, attribute))
+            for name, attribute in SURROGATE_ACCURACY_FIELDS.items()
         }
 
     @property

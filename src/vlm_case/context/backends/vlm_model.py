@@ -158,13 +158,9 @@ class VlmProcessor:
 
 def load_processor(model: str, max_pixels: int, local_files_only: bool = False) -> VlmProcessor:
     """The tokenizer and image processor of a checkpoint (folder or hub id)."""
-    _torch()
-    try:
-        from transformers import AutoImageProcessor, AutoTokenizer
-    except ImportError:
-        raise BackendError(
-            "the transformers backend needs transformers: pip install 'vlm-case[vlm]'"
-        ) from None
+    _torch()  # names the extra if transformers is missing
+    from transformers import AutoImageProcessor, AutoTokenizer
+
     try:
         tokenizer = AutoTokenizer.from_pretrained(model, local_files_only=local_files_only)
         image_processor = AutoImageProcessor.from_pretrained(
@@ -206,13 +202,9 @@ def load_model(
         BackendError: the libraries are missing, the checkpoint cannot be loaded or is not a
             Qwen3-VL model, or the adapter folder is missing or not a PEFT adapter.
     """
-    _torch()
-    try:
-        from transformers import AutoConfig, AutoModelForImageTextToText
-    except ImportError:
-        raise BackendError(
-            "the transformers backend needs transformers: pip install 'vlm-case[vlm]'"
-        ) from None
+    _torch()  # names the extra if transformers is missing
+    from transformers import AutoConfig, AutoModelForImageTextToText
+
     adapter_path = check_adapter(adapter) if adapter is not None else None
     where = resolve_device(device)
     try:

@@ -31,7 +31,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import SurrogateErrorMode
+from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
+from vlm_case.context.settings import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.experiments.aggregate import cell_metrics
 from vlm_case.experiments.catalogue import ScenarioSpec, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
@@ -125,28 +126,20 @@ class PerceptionCell:
 
     def config(self, base: VlmCaseConfig) -> VlmCaseConfig:
         """``base`` with the surrogate in the loop as this cell sets it."""
+        # Uniform errors touch every field; a directed mode only the field it misreads.
+        directed = DIRECTED_ERRORS.get(self.mode)
+        misread = SURROGATE_ACCURACY_FIELDS if directed is None else (directed[0],)
+        changes: dict[str, Any] = {
+            attribute: self.accuracy if name in misread else 1.0
+            for name, attribute in SURROGATE_ACCURACY_FIELDS.items()
+        }
         surrogate = replace(
             base.context.surrogate,
             error_mode=self.mode,
             latency_mean_s=self.latency_s,
             latency_std_s=self.latency_std_s,
             latency_min_s=min(base.context.surrogate.latency_min_s, self.latency_s),
-        )
-        misread = {
-            SurrogateErrorMode.UNIFORM: ("surface", "weather", "time", "light"),
-            SurrogateErrorMode.SNOW_AS_DRY: ("surface",),
-            SurrogateErrorMode.FOG_AS_CLEAR: ("weather",),
-        }[self.mode]
-
-        def accuracy(field: str) -> float:
-            return self.accuracy if field in misread else 1.0
-
-        surrogate = replace(
-            surrogate,
-            road_surface_accuracy=accuracy("surface"),
-            weather_accuracy=accuracy("weather"),
-            time_of_day_accuracy=accuracy("time"),
-            illumination_accuracy=accuracy("light"),
+            **changes,
         )
         guard = replace(base.context.safeguard, enabled=self.safeguard)
         context = replace(base.context, backend="surrogate", surrogate=surrogate, safeguard=guard)
