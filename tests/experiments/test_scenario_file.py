@@ -29,6 +29,30 @@ def test_a_valid_file(scenario_file: Path, short_route_csv: Path) -> None:
     assert braking.swept_speed_kph == pytest.approx(30.0)
 
 
+def test_black_ice_is_a_dry_stretch_with_its_own_friction(tmp_path: Path) -> None:
+    path = tmp_path / "ice.yaml"
+    path.write_text(
+        "scenarios:\n"
+        "  - id: ice\n    route: town03\n    condition: N1\n    target_speed_kph: 40\n"
+        "    surfaces: [{from_m: 100, surface: dry, friction: 0.15}, "
+        "{from_m: 200, surface: dry}]\n",
+        encoding="utf-8",
+    )
+    (spec,) = load_scenarios(path)
+    assert [(c.surface, c.friction) for c in spec.surfaces] == [
+        (RoadSurface.DRY, 0.15),
+        (RoadSurface.DRY, None),
+    ]
+    from vlm_case.sim.surfaces import RoadConfig
+
+    scenario, route = spec.build(RoadConfig())
+    start = route.route_start_s_m
+    assert scenario.friction.at(start + 50.0) == 0.8
+    assert scenario.friction.at(start + 150.0) == 0.15
+    assert scenario.friction.at(start + 250.0) == 0.8
+    assert scenario.truth_at(start + 150.0).road_surface is RoadSurface.DRY  # looks dry
+
+
 def test_conditions_set_the_look_and_the_truth(tmp_path: Path) -> None:
     path = tmp_path / "s.yaml"
     path.write_text(
@@ -72,6 +96,18 @@ GOOD = "  - id: ok\n    route: town03\n    condition: N1\n    target_speed_kph: 
         (
             GOOD + "    surfaces: [{from_m: 90, surface: wet}, {from_m: 10, surface: dry}]\n",
             "strictly increase",
+        ),
+        (
+            GOOD + "    surfaces: [{from_m: 10, surface: dry, friction: 0}]\n",
+            r"surfaces\[0\]\.friction",
+        ),
+        (
+            GOOD + "    surfaces: [{from_m: 10, surface: dry, friction: icy}]\n",
+            r"surfaces\[0\]\.friction: expected a number",
+        ),
+        (
+            GOOD + "    surfaces: [{from_m: 10, surface: dry, grip: 1}]\n",
+            r"surfaces\[0\]: expected from_m, surface and optionally friction",
         ),
         (GOOD + "    lead: {profile: brake_to_stop}\n", r"lead\.speed_kph: missing"),
         (GOOD + "    lead: {speed_kph: 30, brake_mps2: -1}\n", r"lead\.brake_mps2"),

@@ -54,6 +54,64 @@ class SurrogateErrorMode(enum.StrEnum):
 
 
 @dataclass(frozen=True, slots=True)
+class FrictionEstimateConfig:
+    """The friction estimate from the car's dynamics (:mod:`vlm_case.loop.friction_estimate`).
+
+    Off by default (the paper's system has none). On, the tyres overrule the context's mu
+    where they contradict it: less grip at once, more grip once it has held for the
+    safeguard's confirmation time (``relax_confirmations x period_s``; at once with the
+    safeguard off).
+
+    Attributes:
+        enabled: whether the estimate clips the context's mu.
+        confidence: the posterior's two-sided interval that gives the bounds.
+        model_error: std of the nominal tyre model's error, in force per unit load.
+        min_force: a channel (an axle's longitudinal or lateral force per unit load) below
+            this is not read unless its slip is twice what the force would take on the
+            initial slope and four times its noise (a sliding tyre): far from its peak a
+            tyre's slope does not depend on mu.
+        error_correlation_s: how long the model's and the sensors' errors stay alike;
+            the readings within it count as one (each weighs period / this).
+        drift_per_sqrt_m: how fast grip may change along the road: the std of mu's random
+            walk per square-root metre driven (0.01: 0.1 after 100 m).
+        min_speed_mps: below this no reading is taken (slips are ill-defined at a crawl).
+        speed_noise_mps, wheel_speed_noise_radps, yaw_rate_noise_radps, side_slip_noise_rad,
+            imu_noise_mps2: the sensors' noise stds (the side slip: an ESC observer's).
+    """
+
+    enabled: bool = False
+    confidence: float = 0.95
+    model_error: float = 0.01
+    min_force: float = 0.1
+    error_correlation_s: float = 0.5
+    drift_per_sqrt_m: float = 0.01
+    min_speed_mps: float = 5.0
+    speed_noise_mps: float = 0.02
+    wheel_speed_noise_radps: float = 0.02
+    yaw_rate_noise_radps: float = 0.002
+    side_slip_noise_rad: float = 0.005
+    imu_noise_mps2: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"enabled: expected true or false, got {self.enabled!r}")
+        require_in_range("confidence", self.confidence, 0.5, 1.0, high_inclusive=False)
+        require_positive("model_error", self.model_error)
+        require_in_range("min_force", self.min_force, 0.0, 1.0)
+        require_positive("error_correlation_s", self.error_correlation_s)
+        require_positive("drift_per_sqrt_m", self.drift_per_sqrt_m)
+        require_positive("min_speed_mps", self.min_speed_mps)
+        for name in (
+            "speed_noise_mps",
+            "wheel_speed_noise_radps",
+            "yaw_rate_noise_radps",
+            "side_slip_noise_rad",
+            "imu_noise_mps2",
+        ):
+            require_non_negative(name, getattr(self, name))
+
+
+@dataclass(frozen=True, slots=True)
 class SurrogateConfig:
     """A stand-in for a VLM: each field right with its measured accuracy, late as measured.
 
@@ -263,9 +321,15 @@ class ContextConfig:
         answer_timeout_s: an answer counts as never given (and a fresh worker takes the
             next frame) when, on the simulator clock, the loop has waited this long (wall
             time) for it once due, or, in real time, this long after its capture.
+        oracle_lookahead_m: the truth a request carries (which the oracle answers and the
+            surrogate misreads) has the least-grip surface within this distance ahead of
+            the car; 0, the default, is the surface under it. A stand-in for a camera
+            reader that reports snow as soon as it is in view.
         oracle_latency_s, classifier_latency_s: the latency those backends are charged on
             the simulator clock (the classifier's measured inference time is about 5 ms).
         safeguard: the safeguard on the answers.
+        friction_estimate: the friction estimate from the vehicle's dynamics (off unless
+            enabled) that clips the context's mu.
         surrogate: the surrogate's accuracies and latency.
         classifier_weights: a classifier weights file; None for the one shipped.
         openai: the ``openai`` backend's server and request settings.
@@ -278,8 +342,10 @@ class ContextConfig:
     staleness_limit_s: float = 6.0
     answer_timeout_s: float = 30.0
     oracle_latency_s: float = 0.0
+    oracle_lookahead_m: float = 0.0
     classifier_latency_s: float = 0.02
     safeguard: SafeguardConfig = field(default_factory=SafeguardConfig)
+    friction_estimate: FrictionEstimateConfig = field(default_factory=FrictionEstimateConfig)
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     classifier_weights: str | None = None
     openai: OpenAIServerConfig = field(default_factory=OpenAIServerConfig)
@@ -295,6 +361,7 @@ class ContextConfig:
         require_positive("staleness_limit_s", self.staleness_limit_s)
         require_positive("answer_timeout_s", self.answer_timeout_s)
         require_non_negative("oracle_latency_s", self.oracle_latency_s)
+        require_in_range("oracle_lookahead_m", self.oracle_lookahead_m, 0.0, 1000.0)
         require_non_negative("classifier_latency_s", self.classifier_latency_s)
         if not isinstance(self.realtime, bool):
             raise ConfigError(f"realtime: expected true or false, got {self.realtime!r}")

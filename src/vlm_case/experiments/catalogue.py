@@ -27,7 +27,7 @@ from vlm_case.sim.scenario import (
     ScenarioGroup,
 )
 from vlm_case.sim.surfaces import RoadConfig, SurfaceProfile
-from vlm_case.validation import ConfigError, require_finite, require_positive
+from vlm_case.validation import ConfigError, require_finite, require_in_range, require_positive
 
 
 class Group(enum.StrEnum):
@@ -99,15 +99,19 @@ class RouteSpec:
 @dataclass(frozen=True, slots=True)
 class SurfaceChange:
     """The road turns to ``surface`` at ``from_m`` along the route (0 = the route's start;
-    the 150 m run-up lies before it)."""
+    the 150 m run-up lies before it); ``friction``, if given, is that stretch's true
+    friction in place of the world's value for the surface (``dry`` with 0.15: black ice)."""
 
     from_m: float
     surface: RoadSurface
+    friction: float | None = None
 
     def __post_init__(self) -> None:
         require_finite("from_m", self.from_m)
         if not isinstance(self.surface, RoadSurface):
             raise ConfigError(f"surface: {self.surface!r} is not one of dry, wet, snow")
+        if self.friction is not None:
+            require_in_range("friction", self.friction, 0.0, 1.5, low_inclusive=False)
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,11 +158,13 @@ class ScenarioSpec:
             start = course.route_start_s_m
             starts = [0.0] + [start + change.from_m for change in self.surfaces]
             surfaces = [self.context.road_surface] + [change.surface for change in self.surfaces]
+            frictions = [None] + [change.friction for change in self.surfaces]
             # A change at or before the course's start replaces the starting surface.
             while len(starts) > 1 and starts[1] <= 0.0:
-                del starts[0], surfaces[0]
+                del starts[0], surfaces[0], frictions[0]
                 starts[0] = 0.0
-            profile = SurfaceProfile(tuple(starts), tuple(surfaces))
+            overrides = tuple(frictions) if any(f is not None for f in frictions) else ()
+            profile = SurfaceProfile(tuple(starts), tuple(surfaces), overrides)
         context = self.context
         if profile is not None:
             context = replace(context, road_surface=profile.at(0.0))

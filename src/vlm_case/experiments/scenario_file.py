@@ -12,6 +12,8 @@ A file holds a list under ``scenarios``; each entry describes one scenario::
         target_speed_kph: 90
         lead: {profile: brake_to_stop, speed_kph: 70, brake_model: ideal}  # optional
         surfaces: [{from_m: 400, surface: snow}]   # optional: dry until 400 m, then snow
+                                           # ({.., friction: 0.15}: that stretch's true
+                                           # friction, e.g. black ice that looks dry)
 
 Paths are relative to the YAML file. ``lead`` takes every field of
 :class:`~vlm_case.sim.lead.LeadParameters` (``speed_kph`` in place of ``speed_mps``). Any
@@ -214,12 +216,16 @@ def _surfaces(value: Any, where: str) -> tuple[SurfaceChange, ...]:
     if value is None:
         return ()
     if not isinstance(value, list):
-        raise ConfigError(f"{where}: expected a list of {{from_m, surface}}")
+        raise ConfigError(f"{where}: expected a list of {{from_m, surface[, friction]}}")
     changes: list[SurfaceChange] = []
     for index, item in enumerate(value):
         at = f"{where}[{index}]"
-        if not isinstance(item, dict) or set(item) != {"from_m", "surface"}:
-            raise ConfigError(f"{at}: expected exactly from_m and surface")
+        if not isinstance(item, dict) or not {"from_m", "surface"} <= set(item) <= {
+            "from_m",
+            "surface",
+            "friction",
+        }:
+            raise ConfigError(f"{at}: expected from_m, surface and optionally friction")
         try:
             surface = RoadSurface(item["surface"])
         except ValueError:
@@ -229,7 +235,20 @@ def _surfaces(value: Any, where: str) -> tuple[SurfaceChange, ...]:
         from_m = item["from_m"]
         if isinstance(from_m, bool) or not isinstance(from_m, int | float):
             raise ConfigError(f"{at}.from_m: expected a number, got {from_m!r}")
-        changes.append(SurfaceChange(require_finite(f"{at}.from_m", float(from_m)), surface))
+        friction = item.get("friction")
+        if friction is not None and (
+            isinstance(friction, bool) or not isinstance(friction, int | float)
+        ):
+            raise ConfigError(f"{at}.friction: expected a number, got {friction!r}")
+        try:
+            change = SurfaceChange(
+                require_finite(f"{at}.from_m", float(from_m)),
+                surface,
+                None if friction is None else float(friction),
+            )
+        except ConfigError as error:
+            raise ConfigError(f"{at}.{error}") from None
+        changes.append(change)
     starts = [change.from_m for change in changes]
     if starts != sorted(starts) or len(set(starts)) != len(starts):
         raise ConfigError(f"{where}: from_m must strictly increase")

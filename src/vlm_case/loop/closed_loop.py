@@ -15,7 +15,7 @@ and advances the plant and the lead:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,7 @@ from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
 from vlm_case.loop.camera_feed import CameraFeed
+from vlm_case.loop.friction_estimate import FrictionEstimator
 from vlm_case.loop.log_schema import LogRecorder
 from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
 from vlm_case.loop.outcome import (
@@ -140,6 +141,15 @@ class ClosedLoop:
             self.runner.safeguard.context, math.inf, ContextStatus.WAITING
         )
         self.theta = to_parameters(self.in_force.context, self.config.mapping)
+        self.mu_context = self.theta.friction_coeff
+        # The friction estimate from the car's dynamics (opt-in), fused with the context.
+        self.friction_estimator: FrictionEstimator | None = None
+        estimate = self.config.context.friction_estimate
+        if estimate.enabled:
+            guard, period = self.config.context.safeguard, self.config.context.period_s
+            hold = guard.relax_confirmations * period if guard.enabled else 0.0
+            self.friction_estimator = FrictionEstimator(estimate, vehicle, hold, seed)
+        self._previous_speed_mps = self.plant.state.speed_mps
         self._recorder = LogRecorder()
         self.time_s = 0.0
         self.s_m = start_s
@@ -162,13 +172,26 @@ class ClosedLoop:
         # 2. Lane-frame pose.
         state = self.plant.state
         self._pose = self.route.project(state.x_m, state.y_m, state.yaw_rad, s_hint_m=self.s_m)
+        driven_m = self._pose.s_m - self.s_m
         self.s_m = self._pose.s_m
         # 3. The context: capture a frame when one is due (the backend reads it off this
         #    step), take the answer that is due, and map the context in force to theta.
         if self.runner.capture_due(self.time_s):
-            self.runner.submit(self.time_s, self._frame(), self.scenario.truth_at(self.s_m))
+            lookahead = self.config.context.oracle_lookahead_m
+            truth = self.scenario.truth_ahead(self.s_m, lookahead)
+            self.runner.submit(self.time_s, self._frame(), truth)
         self.in_force = self.runner.update(self.time_s)
         self.theta = to_parameters(self.in_force.context, self.config.mapping)
+        self.mu_context = self.theta.friction_coeff
+        if self.friction_estimator is not None:
+            # The tyres overrule the context's mu where they contradict it (less grip at
+            # once, more grip after the safeguard's hold).
+            self.friction_estimator.update(
+                state, self._previous_speed_mps, settings.control_period_s, driven_m
+            )
+            fused = self.friction_estimator.fuse(self.mu_context, self.time_s)
+            self.theta = replace(self.theta, friction_coeff=fused)
+        self._previous_speed_mps = state.speed_mps
         gap = self.gap_m
         noisy_gap = max(0.0, gap + float(rng.normal(0, settings.gap_noise_m)))
         observation = Observation(
@@ -290,6 +313,8 @@ class ClosedLoop:
         lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
         demand = float(friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope))
         used = output.diagnostics.theta_used
+        estimator = self.friction_estimator
+        estimate = None if estimator is None else estimator.estimate
         events = "; ".join(
             f"frame {e.frame_id} {e.kind}: {e.detail}" for e in self.runner.drain_events()
         )
@@ -313,7 +338,11 @@ class ClosedLoop:
             context_in_force="/".join(self.in_force.context.to_json_dict().values()),
             context_age_s=self.in_force.age_s,
             context_status=str(self.in_force.status),
-            mu_context=self.theta.friction_coeff,
+            mu_context=self.mu_context,
+            mu_estimate=math.nan if estimate is None else estimate.mean,
+            mu_estimate_low=math.nan if estimate is None else estimate.low,
+            mu_estimate_high=math.nan if estimate is None else estimate.high,
+            mu_loop=self.theta.friction_coeff,
             o_f_context=self.theta.observability,
             mu_used=math.nan if used is None else used.friction_coeff,
             o_f_used=math.nan if used is None else used.observability,

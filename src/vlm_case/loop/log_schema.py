@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-LOG_SCHEMA_VERSION = 2
-"""Version 1 was the untyped, all-float log of vlm-case 0.1 before the schema existed."""
+LOG_SCHEMA_VERSION = 3
+"""Version 1 was the untyped, all-float log of vlm-case 0.1 before the schema existed;
+version 3 added the friction estimate's columns and ``mu_loop``."""
 
 
 class ColumnKind(enum.StrEnum):
@@ -64,7 +65,11 @@ LOG_SCHEMA: tuple[Column, ...] = (
     Column("context_in_force", _T, "", "the context in force, labels joined by /"),
     Column("context_age_s", _F, "s", "its age: since the last accepted answer's capture"),
     Column("context_status", _T, "", "waiting, current or stale"),
-    Column("mu_context", _F, "1", "mu of the context in force (the loop's theta)"),
+    Column("mu_context", _F, "1", "mu of the context in force"),
+    Column("mu_estimate", _F, "1", "the dynamics' friction estimate, mean (nan: off)"),
+    Column("mu_estimate_low", _F, "1", "its lower bound at the set confidence (nan: off)"),
+    Column("mu_estimate_high", _F, "1", "its upper bound at the set confidence (nan: off)"),
+    Column("mu_loop", _F, "1", "mu of the loop's theta: the context's, clipped by the estimate"),
     Column("o_f_context", _F, "1", "o_f of the context in force"),
     Column("mu_used", _F, "1", "mu the controller decided with (nan: it uses none)"),
     Column("o_f_used", _F, "1", "o_f the controller decided with (nan: it uses none)"),

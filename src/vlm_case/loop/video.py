@@ -50,7 +50,7 @@ def theta_shown(log: dict[str, FloatArray]) -> tuple[FloatArray, FloatArray]:
     """The theta the controller used, where it used one; the context's elsewhere."""
     used = np.isfinite(log["mu_used"])
     return (
-        np.where(used, log["mu_used"], log["mu_context"]),
+        np.where(used, log["mu_used"], log["mu_loop"]),
         np.where(used, log["o_f_used"], log["o_f_context"]),
     )
 

@@ -101,6 +101,14 @@ class Scenario:
             return self.context
         return replace(self.context, road_surface=surface)
 
+    def truth_ahead(self, s_m: float, lookahead_m: float) -> SceneContext:
+        """The true context with the least-grip surface within ``lookahead_m`` ahead of
+        ``s_m`` (``truth_at`` when 0): what a reader of the road in view would report."""
+        surface = self.surface_profile.least_grip_over(s_m, s_m + lookahead_m, self.road_friction)
+        if surface is self.context.road_surface:
+            return self.context
+        return replace(self.context, road_surface=surface)
+
     @property
     def scenario_id(self) -> str:
         """A stable id, e.g. ``town04-C3-90`` (``-ideal-lead`` when the lead ignores grip),

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,7 +19,7 @@ from vlm_case.experiments.studies.perception import (
     plan_study,
     tolerances,
 )
-from vlm_case.experiments.studies.report_section import write_section
+from vlm_case.experiments.studies.report_section import figure_links, write_study_outputs
 from vlm_case.experiments.sweep import SweepSummary, run_sweep
 
 STUDY = "perception"
@@ -128,23 +126,7 @@ def section_markdown(
         *_cell_lines(results, "latency"),
         "",
     ]
-    for path in figures:
-        if path.suffix == ".png":
-            link = Path(os.path.relpath(path, report_dir)).as_posix()
-            lines += [f"![{path.stem}]({link})", ""]
-    return "\n".join(lines)
-
-
-def write_csv(results: list[CellResult], path: Path) -> Path:
-    """The cells as CSV, one row per (cell, scenario set)."""
-    rows = [r.row() for r in results]
-    partial = path.with_name(f".{path.name}.partial")
-    with partial.open("w", newline="", encoding="utf-8") as stream:
-        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    partial.replace(path)
-    return path
+    return "\n".join(lines + figure_links(figures, report_dir))
 
 
 def _series(
@@ -263,14 +245,15 @@ def run_perception_study(
     results = analyse(complete, records)
     found = tolerances(results)
     figures = write_figures(results, out / "figures")
-    files = [write_csv(results, out / "perception_study.csv"), *figures]
-    report_path = report or out / "REPORT.md"
-    body = section_markdown(results, found, seeds, figures, report_path.parent)
-    if len(complete) < len(planned):
-        body += (
-            f"\n{len(planned) - len(complete)} planned run(s) raised an error and are missing.\n"
-        )
-    files.append(write_section(report_path, STUDY, body))
+    files = write_study_outputs(
+        out,
+        STUDY,
+        {"perception_study.csv": [r.row() for r in results]},
+        figures,
+        lambda report_dir: section_markdown(results, found, seeds, figures, report_dir),
+        report,
+        len(planned) - len(complete),
+    )
     return PerceptionStudyResult(
         out=out,
         runs=len({item.run.key for item in planned}),

@@ -1,9 +1,14 @@
-"""A study's section in a REPORT.md, between markers, replaced when the study runs again."""
+"""A study's files: its section in a REPORT.md (between markers, replaced when the study
+runs again) and its CSV tables."""
 
 from __future__ import annotations
 
+import csv
+import os
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def _markers(name: str) -> tuple[str, str]:
@@ -41,3 +46,56 @@ def study_sections(report: Path) -> list[str]:
             r"<!-- study:(?P<name>[\w-]+) -->.*?<!-- /study:(?P=name) -->", text, re.DOTALL
         )
     ]
+
+
+def write_rows_csv(rows: list[dict[str, Any]], path: Path) -> Path:
+    """``rows`` (dicts with the same keys) as a CSV file, written whole or not at all; a
+    header-less empty file when there are none."""
+    partial = path.with_name(f".{path.name}.partial")
+    with partial.open("w", newline="", encoding="utf-8") as stream:
+        if rows:
+            writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    partial.replace(path)
+    return path
+
+
+def figure_links(figures: list[Path], report_dir: Path) -> list[str]:
+    """Markdown image lines for the PNG figures, relative to ``report_dir``."""
+    lines = []
+    for path in figures:
+        if path.suffix == ".png":
+            link = Path(os.path.relpath(path, report_dir)).as_posix()
+            lines += [f"![{path.stem}]({link})", ""]
+    return lines
+
+
+def write_study_outputs(
+    out: Path,
+    study: str,
+    tables: dict[str, list[dict[str, Any]]],
+    figures: list[Path],
+    section: Callable[[Path], str],
+    report: Path | None,
+    missing: int,
+) -> list[Path]:
+    """A study's CSV tables (file name -> rows) in ``out`` and its REPORT section.
+
+    Args:
+        section: the section's markdown, given the report's folder (figure links are
+            relative to it).
+        report: the REPORT.md to write into (default ``out/REPORT.md``).
+        missing: planned runs that raised an error (noted under the section).
+
+    Returns:
+        The files written: the tables, the figures, the report.
+    """
+    files = [write_rows_csv(rows, out / name) for name, rows in tables.items()]
+    files += figures
+    report_path = report or out / "REPORT.md"
+    body = section(report_path.parent)
+    if missing:
+        body += f"\n{missing} planned run(s) raised an error and are missing.\n"
+    files.append(write_section(report_path, study, body))
+    return files
