@@ -9,9 +9,9 @@ mu on a grid:
 1. **Sensors** (:func:`read_sensors`): wheel speeds and the ground speed give each axle's
    longitudinal slip; the yaw rate, steering angle and side-slip angle (what an ESC
    side-slip observer estimates; here the plant's with noise) give the slip angles; the IMU's
-   longitudinal and lateral accelerations give the normalised forces ``|a_x| / g`` and
-   ``|a_y| / g`` (brake force is split in proportion to the axle loads and a steady turn
-   loads both axles alike, so every axle carries about the vehicle's share).
+   longitudinal and lateral accelerations give each axle's force per unit load (the
+   longitudinal one with the load transfer and the drive's or the brakes' split between
+   the axles; the lateral one ``|a_y| / g``, as a steady turn loads both axles alike).
 2. **Likelihood** (:func:`log_likelihood`): the controller chooses the force and the tyre
    answers with slip, so the estimator's nominal tyre (the magic formula with mu as its
    peak factor and a slip stiffness that does not depend on mu) is inverted: for every mu
@@ -20,10 +20,12 @@ mu on a grid:
    peak a small change of force is a large change of slip, so a reading there is vague
    about slip but firm about mu). For a mu whose peak lies below the measured slip the
    wheel is sliding (or locked): its slip is then set by the wheel, and the force is scored
-   at that slip on the falling branch. A force beyond a mu's peak rules that mu out. A linear
-   tyre scores every mu above the force alike (a lower bound only); a tyre near its peak
-   pins mu down. Combined slip lowers a tyre's force
-   below the pure-slip prediction, so the estimate errs low (towards caution) then.
+   at that slip on the falling branch. A force beyond a mu's peak rules that mu out, and
+   so does an axle's whole delivered force. A linear tyre scores every mu above the force
+   alike (a lower bound only); a tyre near its peak pins mu down. A tyre far from its peak,
+   or sliding in the other direction (a locked wheel has lost its side force), is not
+   read in that direction. Combined slip short of that still lowers a tyre's force below
+   the pure-slip prediction, so the estimate errs low (towards caution) then.
 3. **Forgetting by distance** (:meth:`FrictionEstimator.update`): the road's grip may
    change along the way, so mu random-walks with distance (std ``drift_per_sqrt_m`` per
    square-root metre): old evidence widens as the car drives on, not while it stands; a
