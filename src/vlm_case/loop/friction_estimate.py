@@ -330,7 +330,6 @@ class FrictionEstimator:
         self._undrifted_m = 0.0
         self._held: deque[tuple[float, float, float]] = deque()
         self.estimate = self._summary()
-        self.last_reading: TyreReading | None = None
 
     def update(
         self, state: PlantState, previous_speed_mps: float, period_s: float, distance_m: float
@@ -347,7 +346,6 @@ class FrictionEstimator:
             reading = read_sensors(
                 state, previous_speed_mps, period_s, self._vehicle, self.config, self._rng
             )
-            self.last_reading = reading
             weight = min(1.0, period_s / self.config.error_correlation_s)
             scores = log_likelihood(reading, self._vehicle.tyre, self.config, weight)
             weighted = self._posterior * np.exp(scores - scores.max())

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -31,8 +31,11 @@ import numpy as np
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.labels import RoadSurface
 from vlm_case.context.settings import SurrogateErrorMode
+from vlm_case.experiments.aggregate import Stat
 from vlm_case.experiments.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
+from vlm_case.experiments.studies.perception import PAPER_LATENCY_S
+from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.experiments.studies.transitions import first_curve
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.sim.route import Route, load_route
@@ -42,7 +45,6 @@ CONTROLLER = "case-mpc"
 BLACK_ICE_FRICTION = 0.15
 BLACK_ICE_BEFORE_CURVE_M = (100.0, 50.0)
 BLACK_ICE_BEFORE_BRAKING_M = 50.0
-PAPER_LATENCY_S = (1.24, 0.1)
 
 
 class Case(enum.StrEnum):
@@ -203,15 +205,11 @@ class RunMeasures:
             "arm": str(self.planned.arm),
             "seed": self.planned.run.seed,
             "outcome": self.outcome,
-            "overruled_after_m": _round(self.overruled_m),
-            "mu_abs_error": _round(self.mu_error, 3),
-            "min_clearance_m": _round(self.min_clearance_m, 3),
-            "min_ttc_s": _round(self.min_ttc_s, 3),
+            "overruled_after_m": rounded(self.overruled_m),
+            "mu_abs_error": rounded(self.mu_error, 3),
+            "min_clearance_m": rounded(self.min_clearance_m, 3),
+            "min_ttc_s": rounded(self.min_ttc_s, 3),
         }
-
-
-def _round(value: float, digits: int = 1) -> float | None:
-    return None if not math.isfinite(value) else round(value, digits)
 
 
 def measure_run(item: PlannedRun, summary: dict[str, Any], log: RunLog) -> RunMeasures:
@@ -261,7 +259,7 @@ class ArmResult:
             "runs": self.runs,
             "successes": self.successes,
             "overruled_runs": self.overruled,
-            **{name: _round(value, 3) for name, value in self.means.items()},
+            **{name: rounded(value, 3) for name, value in self.means.items()},
             "outcomes": " ".join(f"{k}:{v}" for k, v in sorted(self.outcomes.items())),
         }
 
@@ -274,13 +272,11 @@ def summarise(measures: list[RunMeasures]) -> list[ArmResult]:
         groups[key].append(item)
     results = []
     for (case, group, arm), items in groups.items():
-        outcomes: dict[str, int] = defaultdict(int)
-        for item in items:
-            outcomes[item.outcome] += 1
-        means = {}
-        for name in ("mu_error", "min_clearance_m", "min_ttc_s", "overruled_m"):
-            values = [getattr(m, name) for m in items if math.isfinite(getattr(m, name))]
-            means[name] = float(np.mean(values)) if values else math.nan
+        outcomes = Counter(item.outcome for item in items)
+        means = {
+            name: Stat.of(getattr(m, name) for m in items).mean
+            for name in ("mu_error", "min_clearance_m", "min_ttc_s", "overruled_m")
+        }
         results.append(
             ArmResult(
                 case=case,

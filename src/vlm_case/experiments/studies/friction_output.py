@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,29 +20,13 @@ from vlm_case.experiments.studies.friction import (
     plan_study,
     summarise,
 )
-from vlm_case.experiments.studies.report_section import figure_links, write_study_outputs
-from vlm_case.experiments.studies.stored import sweep_and_read
-from vlm_case.experiments.sweep import SweepSummary
+from vlm_case.experiments.studies.report_section import figure_links, formatted, write_study_outputs
+from vlm_case.experiments.studies.stored import StudyResult, sweep_and_read
 from vlm_case.loop.log_schema import RunLog
 
 STUDY = "friction"
-
-
-@dataclass(frozen=True)
-class FrictionStudyResult:
-    """What the study wrote."""
-
-    out: Path
-    runs: int
-    sweep: SweepSummary
-    measures: list[RunMeasures]
-    results: list[ArmResult]
-    files: list[Path]
-    wall_s: float
-
-
-def _number(value: float, digits: int = 2) -> str:
-    return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
+FrictionStudyResult = StudyResult[RunMeasures, ArmResult]
+"""What the study wrote."""
 
 
 def _result_lines(results: list[ArmResult]) -> list[str]:
@@ -58,9 +40,9 @@ def _result_lines(results: list[ArmResult]) -> list[str]:
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(r.outcomes.items()))
         lines.append(
             f"| {r.case} | {r.group} | {r.arm} | {r.successes}/{r.runs} | {outcomes} | "
-            f"{r.overruled}/{r.runs} | {_number(m['overruled_m'], 1)} | "
-            f"{_number(m['mu_error'])} | {_number(m['min_clearance_m'])} | "
-            f"{_number(m['min_ttc_s'])} |"
+            f"{r.overruled}/{r.runs} | {formatted(m['overruled_m'], 1)} | "
+            f"{formatted(m['mu_error'], 2)} | {formatted(m['min_clearance_m'], 2)} | "
+            f"{formatted(m['min_ttc_s'], 2)} |"
         )
     return lines
 

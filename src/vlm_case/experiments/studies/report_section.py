@@ -4,6 +4,7 @@ runs again) and its CSV tables."""
 from __future__ import annotations
 
 import csv
+import math
 import os
 import re
 from collections.abc import Callable
@@ -46,6 +47,16 @@ def study_sections(report: Path) -> list[str]:
             r"<!-- study:(?P<name>[\w-]+) -->.*?<!-- /study:(?P=name) -->", text, re.DOTALL
         )
     ]
+
+
+def rounded(value: float, digits: int = 1) -> float | None:
+    """A measure for a CSV cell: rounded, or None (an empty cell) when not finite."""
+    return None if not math.isfinite(value) else round(value, digits)
+
+
+def formatted(value: float, digits: int) -> str:
+    """A measure for a markdown table cell: fixed digits, or ``-`` when not finite."""
+    return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
 def write_rows_csv(rows: list[dict[str, Any]], path: Path) -> Path:

@@ -1,10 +1,11 @@
-"""A study's runs swept into its store and read back (records and per-step logs)."""
+"""A study's runs swept into its store and read back (records and per-step logs), and
+what a study of per-run measures returns."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec
@@ -40,3 +41,20 @@ def sweep_and_read(
         records = {record["key"]: record for record in store.records(keys)}
         logs = {key: store.log(key) for key in records}
     return StoredRuns(summary, records, logs)
+
+
+MeasureT = TypeVar("MeasureT")
+ResultT = TypeVar("ResultT")
+
+
+@dataclass(frozen=True)
+class StudyResult(Generic[MeasureT, ResultT]):
+    """What a study wrote: its runs' measures, their summary rows, and its files."""
+
+    out: Path
+    runs: int
+    sweep: SweepSummary
+    measures: list[MeasureT]
+    results: list[ResultT]
+    files: list[Path]
+    wall_s: float

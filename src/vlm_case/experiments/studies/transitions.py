@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -30,8 +30,10 @@ import numpy as np
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.labels import RoadSurface
+from vlm_case.experiments.aggregate import Stat
 from vlm_case.experiments.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
+from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.sim.route import Route, load_route
 
@@ -220,18 +222,14 @@ class RunMeasures:
             "arm": str(self.planned.arm),
             "seed": self.planned.run.seed,
             "outcome": self.outcome,
-            "speed_at_change_kph": _round(self.speed_at_change_kph),
-            "speed_at_curve_entry_kph": _round(self.speed_at_curve_kph),
-            "speed_at_curve_peak_kph": _round(self.speed_at_peak_kph),
-            "curve_limit_kph": _round(self.curve_limit_kph),
-            "peak_speed_ratio": _round(self.peak_speed_ratio, 3),
-            "context_switch_from_change_m": _round(self.switch_m),
-            "min_clearance_m": _round(self.min_clearance_m, 3),
+            "speed_at_change_kph": rounded(self.speed_at_change_kph),
+            "speed_at_curve_entry_kph": rounded(self.speed_at_curve_kph),
+            "speed_at_curve_peak_kph": rounded(self.speed_at_peak_kph),
+            "curve_limit_kph": rounded(self.curve_limit_kph),
+            "peak_speed_ratio": rounded(self.peak_speed_ratio, 3),
+            "context_switch_from_change_m": rounded(self.switch_m),
+            "min_clearance_m": rounded(self.min_clearance_m, 3),
         }
-
-
-def _round(value: float, digits: int = 1) -> float | None:
-    return None if not math.isfinite(value) else round(value, digits)
 
 
 def measure_run(
@@ -307,7 +305,7 @@ class CaseResult:
             "runs": self.runs,
             "successes": self.successes,
             "within_limit": self.within_limit,
-            **{name: _round(value, 3) for name, value in self.means.items()},
+            **{name: rounded(value, 3) for name, value in self.means.items()},
             "outcomes": " ".join(f"{k}:{v}" for k, v in sorted(self.outcomes.items())),
         }
 
@@ -331,13 +329,8 @@ def summarise(measures: list[RunMeasures]) -> list[CaseResult]:
         groups[(item.planned.transition, item.planned.arm)].append(item)
     results = []
     for (transition, arm), items in groups.items():
-        means = {}
-        for name in MEAN_FIELDS:
-            values = [getattr(m, name) for m in items if math.isfinite(getattr(m, name))]
-            means[name] = float(np.mean(values)) if values else math.nan
-        outcomes: dict[str, int] = defaultdict(int)
-        for item in items:
-            outcomes[item.outcome] += 1
+        means = {name: Stat.of(getattr(m, name) for m in items).mean for name in MEAN_FIELDS}
+        outcomes = Counter(item.outcome for item in items)
         results.append(
             CaseResult(
                 transition=transition,

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +11,8 @@ import numpy as np
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.figures import pyplot, save_figure
-from vlm_case.experiments.studies.report_section import figure_links, write_study_outputs
-from vlm_case.experiments.studies.stored import sweep_and_read
+from vlm_case.experiments.studies.report_section import figure_links, formatted, write_study_outputs
+from vlm_case.experiments.studies.stored import StudyResult, sweep_and_read
 from vlm_case.experiments.studies.transitions import (
     VIEW_RANGE_M,
     Arm,
@@ -26,34 +24,18 @@ from vlm_case.experiments.studies.transitions import (
     plan_study,
     summarise,
 )
-from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.sim.route import load_route
 
 STUDY = "transitions"
+TransitionStudyResult = StudyResult[RunMeasures, CaseResult]
+"""What the study wrote."""
 ARM_COLOURS = {
     Arm.CAMERA: "#1b7837",
     Arm.VIEW_ORACLE: "#762a83",
     Arm.ORACLE: "#2166ac",
     Arm.WHEELS: "#b2182b",
 }
-
-
-@dataclass(frozen=True)
-class TransitionStudyResult:
-    """What the study wrote."""
-
-    out: Path
-    runs: int
-    sweep: SweepSummary
-    measures: list[RunMeasures]
-    results: list[CaseResult]
-    files: list[Path]
-    wall_s: float
-
-
-def _number(value: float, digits: int = 1) -> str:
-    return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
 def _case_lines(results: list[CaseResult]) -> list[str]:
@@ -68,10 +50,10 @@ def _case_lines(results: list[CaseResult]) -> list[str]:
         lines.append(
             f"| {t.town} | {t.direction.value.replace('_', ' ')} | {t.distance_m:g} m | "
             f"{r.arm} | {r.successes}/{r.runs} | {r.within_limit}/{r.runs} | "
-            f"{_number(m['speed_at_change_kph'])} | "
-            f"{_number(m['speed_at_curve_kph'])} | {_number(m['speed_at_peak_kph'])} | "
-            f"{_number(m['curve_limit_kph'])} | {_number(m['peak_speed_ratio'], 2)} | "
-            f"{_number(m['switch_m'])} | {_number(m['min_clearance_m'], 2)} |"
+            f"{formatted(m['speed_at_change_kph'], 1)} | "
+            f"{formatted(m['speed_at_curve_kph'], 1)} | {formatted(m['speed_at_peak_kph'], 1)} | "
+            f"{formatted(m['curve_limit_kph'], 1)} | {formatted(m['peak_speed_ratio'], 2)} | "
+            f"{formatted(m['switch_m'], 1)} | {formatted(m['min_clearance_m'], 2)} |"
         )
     return lines
 
