@@ -96,10 +96,7 @@ class Scenario:
 
     def truth_at(self, s_m: float) -> SceneContext:
         """The true scene context at course arc length ``s_m`` (the surface under the car)."""
-        surface = self.surface_profile.at(s_m)
-        if surface is self.context.road_surface:
-            return self.context
-        return replace(self.context, road_surface=surface)
+        return self.truth_ahead(s_m, 0.0)
 
     def truth_ahead(self, s_m: float, lookahead_m: float) -> SceneContext:
         """The true context with the least-grip surface within ``lookahead_m`` ahead of
