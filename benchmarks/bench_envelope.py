@@ -12,9 +12,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope, filter_action
 from vlm_case.envelope.casadi_twin import INPUT_NAMES, envelope_function
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 
 def _per_call_s(function: Callable[[], object], repeats: int) -> float:

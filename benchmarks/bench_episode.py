@@ -9,7 +9,7 @@ import json
 import platform
 import time
 
-from vlm_case.control.pure_pursuit import PurePursuitController
+from vlm_case.control.pure_pursuit.controller import PurePursuitController
 from vlm_case.loop.compose import run_episode
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario

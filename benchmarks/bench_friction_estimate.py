@@ -19,18 +19,18 @@ from dataclasses import replace
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import FrictionEstimateConfig
+from vlm_case.estimation.config import FrictionEstimateConfig
+from vlm_case.estimation.friction import FrictionEstimator
 from vlm_case.loop.compose import compose_run
-from vlm_case.loop.friction_estimate import FrictionEstimator
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.scenario import make_scenario
-from vlm_case.sim.vehicle import initial_state
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import initial_state
 
 
 def update_times_s(count: int = 2000) -> list[float]:
     """Wall time of each update + fuse while the plant brakes on snow (restarted at 25 m/s)."""
-    vehicle = VehicleParameters()
+    vehicle = VehicleConfig()
     estimator = FrictionEstimator(FrictionEstimateConfig(enabled=True), vehicle, 4.0, seed=0)
     plant = Plant(vehicle)
     times = []

@@ -15,7 +15,7 @@ import numpy as np
 
 from vlm_case.codegen import CompileMode
 from vlm_case.sim.plant import Plant
-from vlm_case.sim.vehicle import initial_state
+from vlm_case.vehicle.state import initial_state
 
 SIM_SECONDS = 20.0
 

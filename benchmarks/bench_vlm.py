@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vlm_case.context.backends.config import Decoding, TransformersConfig
 from vlm_case.context.backends.transformers_vlm import TransformersBackend
-from vlm_case.context.settings import Decoding, TransformersConfig
 from vlm_case.dataset.records import load_split
 from vlm_case.perception.evaluate import read_frame_image
 

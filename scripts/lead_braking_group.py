@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends import BACKENDS
+from vlm_case.context.backends.registry import BACKENDS
 from vlm_case.loop.compose import compose_run
 from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, make_scenario
 

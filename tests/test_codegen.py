@@ -17,7 +17,7 @@ from vlm_case import codegen
 from vlm_case.codegen import CompileError, CompileMode, library_problem, load_compiled
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.mpc.problem import build_problem
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.config import EnvelopeConfig
 
 
 def _square_source(folder: Path) -> Path:

@@ -9,8 +9,8 @@ import yaml
 
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.envelope import EnvelopeConfig
-from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import ConfigError
+from vlm_case.vehicle.config import VehicleConfig
 
 
 def test_defaults_are_the_spec_values() -> None:
@@ -146,7 +146,7 @@ def test_disagreeing_or_impossible_sections_are_rejected(
 
 
 def test_a_tree_built_in_python_derives_the_same_way() -> None:
-    config = VlmCaseConfig(vehicle=VehicleParameters(width_m=2.1))
+    config = VlmCaseConfig(vehicle=VehicleConfig(width_m=2.1))
     assert config.envelope.vehicle_width_m == 2.1
     with pytest.raises(ConfigError, match=r"envelope\.vehicle_width_m"):
         VlmCaseConfig(envelope=EnvelopeConfig(vehicle_width_m=2.0))

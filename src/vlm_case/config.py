@@ -23,35 +23,69 @@ from typing import Any
 
 import yaml
 
-from vlm_case.context.mapping import MappingConfig
-from vlm_case.context.settings import ContextConfig
+from vlm_case.constants import GRAVITY_MPS2
+from vlm_case.context.config import ContextConfig, MappingConfig
+from vlm_case.control.config import ControllerConfig
 from vlm_case.control.mpc.config import MpcConfig
-from vlm_case.control.pure_pursuit import PurePursuitParameters
+from vlm_case.control.pure_pursuit.config import PurePursuitConfig
 from vlm_case.control.vlm_mpc.config import VlmMpcConfig
-from vlm_case.envelope.params import EnvelopeConfig
-from vlm_case.loop.controllers import ControllerConfig
-from vlm_case.loop.settings import LoopConfig
-from vlm_case.sim.surfaces import RoadConfig
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.envelope.config import EnvelopeConfig
+from vlm_case.loop.config import LoopConfig
+from vlm_case.sim.config import RoadConfig
 from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, to_plain
+from vlm_case.vehicle.config import VehicleConfig
 
-VehicleValue = Callable[[VehicleParameters], float]
+VehicleValue = Callable[[VehicleConfig], float]
 
-DERIVED: tuple[tuple[str, str, str, VehicleValue], ...] = (
-    ("envelope", "wheelbase_m", "cg_to_front_axle_m + cg_to_rear_axle_m", lambda v: v.wheelbase_m),
-    ("envelope", "vehicle_length_m", "length_m", lambda v: v.length_m),
-    ("envelope", "vehicle_width_m", "width_m", lambda v: v.width_m),
-    ("controller.mpc", "accel_lag_s", "accel_time_constant_s", lambda v: v.accel_time_constant_s),
+_FROM_VEHICLE = "it is derived from the vehicle section, set that instead"
+
+DERIVED: tuple[tuple[str, str, str, VehicleValue, str], ...] = (
+    (
+        "envelope",
+        "wheelbase_m",
+        "the vehicle's cg_to_front_axle_m + cg_to_rear_axle_m",
+        lambda v: v.wheelbase_m,
+        _FROM_VEHICLE,
+    ),
+    ("envelope", "vehicle_length_m", "the vehicle's length_m", lambda v: v.length_m, _FROM_VEHICLE),
+    ("envelope", "vehicle_width_m", "the vehicle's width_m", lambda v: v.width_m, _FROM_VEHICLE),
+    (
+        "envelope",
+        "gravity_mps2",
+        "the plant's g",
+        lambda _: GRAVITY_MPS2,
+        "g is a constant of the physics, not a setting",
+    ),
+    (
+        "controller.mpc",
+        "accel_lag_s",
+        "the vehicle's accel_time_constant_s",
+        lambda v: v.accel_time_constant_s,
+        _FROM_VEHICLE,
+    ),
     (
         "controller.vlm_mpc",
         "accel_lag_s",
-        "accel_time_constant_s",
+        "the vehicle's accel_time_constant_s",
         lambda v: v.accel_time_constant_s,
+        _FROM_VEHICLE,
     ),
-    ("controller.pure_pursuit", "wheelbase_m", "wheelbase_m", lambda v: v.wheelbase_m),
-    ("controller.vlm_mpc.steering", "wheelbase_m", "wheelbase_m", lambda v: v.wheelbase_m),
+    (
+        "controller.pure_pursuit",
+        "wheelbase_m",
+        "the vehicle's wheelbase_m",
+        lambda v: v.wheelbase_m,
+        _FROM_VEHICLE,
+    ),
+    (
+        "controller.vlm_mpc.steering",
+        "wheelbase_m",
+        "the vehicle's wheelbase_m",
+        lambda v: v.wheelbase_m,
+        _FROM_VEHICLE,
+    ),
 )
-"""(section, field, vehicle quantity, its value): fields that copy the vehicle."""
+"""(section, field, source, its value, what to do instead): fields that copy another one."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +104,7 @@ class VlmCaseConfig:
 
     mapping: MappingConfig = field(default_factory=MappingConfig)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
-    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     road: RoadConfig = field(default_factory=RoadConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     context: ContextConfig = field(default_factory=ContextConfig)
@@ -78,28 +112,29 @@ class VlmCaseConfig:
 
     def __post_init__(self) -> None:
         sections: dict[str, Any] = {"envelope": self.envelope, "controller": self.controller}
-        for section, name, quantity, value in DERIVED:
+        for section, name, source, value, hint in DERIVED:
             head, *below = section.split(".")
             wanted = value(self.vehicle)
-            sections[head] = _derive(sections[head], below, (section, name, quantity), wanted)
+            where = (section, name, source, hint)
+            sections[head] = _derive(sections[head], below, where, wanted)
         for head, part in sections.items():
             object.__setattr__(self, head, part)
         _check_limits(self)
 
 
-def _derive(part: Any, below: list[str], where: tuple[str, str, str], wanted: float) -> Any:
+def _derive(part: Any, below: list[str], where: tuple[str, str, str, str], wanted: float) -> Any:
     """``part`` with the field ``where`` names set to the vehicle's value.
 
     Args:
         part: a section of the tree.
         below: the path from ``part`` down to the section that holds the field.
-        where: (section, field, vehicle quantity), for the message.
-        wanted: the vehicle's value.
+        where: (section, field, source, what to do instead), for the message.
+        wanted: the source's value.
 
     Raises:
         ConfigError: the field holds neither its default nor the vehicle's value.
     """
-    section, name, quantity = where
+    section, name, source, hint = where
     if below:
         inner = getattr(part, below[0])
         return replace(part, **{below[0]: _derive(inner, below[1:], where, wanted)})
@@ -109,8 +144,7 @@ def _derive(part: Any, below: list[str], where: tuple[str, str, str], wanted: fl
     default = {f.name: f.default for f in dataclasses.fields(part)}[name]
     if current != default:
         raise ConfigError(
-            f"{section}.{name}: {current!r} disagrees with the vehicle's {quantity} "
-            f"({wanted!r}); it is derived from the vehicle section, set that instead"
+            f"{section}.{name}: {current!r} disagrees with {source} ({wanted!r}); {hint}"
         )
     return replace(part, **{name: wanted})
 
@@ -118,7 +152,7 @@ def _derive(part: Any, below: list[str], where: tuple[str, str, str], wanted: fl
 def _check_limits(config: VlmCaseConfig) -> None:
     """Controllers may ask less of the vehicle than it can do, never more."""
     vehicle = config.vehicle
-    limits: dict[str, MpcConfig | PurePursuitParameters | VlmMpcConfig] = {
+    limits: dict[str, MpcConfig | PurePursuitConfig | VlmMpcConfig] = {
         "controller.mpc": config.controller.mpc,
         "controller.pure_pursuit": config.controller.pure_pursuit,
         "controller.vlm_mpc": config.controller.vlm_mpc,

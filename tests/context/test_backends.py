@@ -8,11 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vlm_case.context.backends import BackendError, ContextRequest, make_backend
+from vlm_case.context.backends import BackendError, ContextRequest
 from vlm_case.context.backends.classifier import FRAME_SIZE, shipped_weights_path
+from vlm_case.context.backends.config import SurrogateConfig, SurrogateErrorMode
+from vlm_case.context.backends.registry import make_backend
 from vlm_case.context.conditions import CONDITIONS, get_condition
+from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext
-from vlm_case.context.settings import ContextConfig, SurrogateConfig, SurrogateErrorMode
 from vlm_case.loop.camera_feed import CameraFeed
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route

@@ -17,7 +17,8 @@ from vlm_case.context import (
     to_parameters,
 )
 from vlm_case.context.conditions import CONDITIONS, get_condition
-from vlm_case.context.mapping import EnvelopeParameters, FrictionTable, WeatherScores
+from vlm_case.context.config import FrictionTableConfig, WeatherScoresConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.validation import ConfigError, from_mapping
 
 ALL_CONTEXTS = [
@@ -114,9 +115,9 @@ def test_bad_tables_are_rejected_naming_the_field(data: dict[str, object], messa
 
 def test_tables_validate_on_direct_construction_too() -> None:
     with pytest.raises(ConfigError, match="dry"):
-        FrictionTable(dry=-1.0)
+        FrictionTableConfig(dry=-1.0)
     with pytest.raises(ConfigError, match="heavy_rain"):
-        WeatherScores(heavy_rain=2.0)
+        WeatherScoresConfig(heavy_rain=2.0)
     with pytest.raises(ConfigError, match="observability"):
         EnvelopeParameters(0.5, float("nan"))
 

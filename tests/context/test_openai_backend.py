@@ -16,11 +16,13 @@ import pytest
 pytest.importorskip("openai")
 
 from vlm_case.config import VlmCaseConfig, dump_config
-from vlm_case.context.backends import ContextRequest, make_backend, validate_answer
+from vlm_case.context.backends import ContextRequest, validate_answer
+from vlm_case.context.backends.config import OpenAIServerConfig, StructuredOutput
 from vlm_case.context.backends.openai_server import OpenAIServerBackend, context_json_schema
+from vlm_case.context.backends.registry import make_backend
+from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import SceneContext
 from vlm_case.context.prompt import CONTEXT_PROMPT
-from vlm_case.context.settings import ContextConfig, OpenAIServerConfig, StructuredOutput
 from vlm_case.validation import ConfigError
 
 GOOD = (

@@ -15,10 +15,11 @@ from hypothesis import strategies as st
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.answer import FIELD_NAMES, answer_text, answer_through, field_labels
 from vlm_case.context.backends.base import BackendError, ContextRequest, validate_answer
+from vlm_case.context.backends.config import Decoding, TransformersConfig
 from vlm_case.context.backends.vlm_model import fit_image_size
+from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import ALL_CONTEXTS
 from vlm_case.context.parser import parse_context
-from vlm_case.context.settings import ContextConfig, Decoding, TransformersConfig
 from vlm_case.validation import ConfigError
 
 SIZE = (160, 90)
@@ -256,7 +257,7 @@ def test_runs_share_one_loaded_model_until_its_files_change(tiny_vlm: Path, tmp_
     """A sweep builds a backend per run: the checkpoint loads once per process."""
     import shutil
 
-    from vlm_case.context.backends import make_backend
+    from vlm_case.context.backends.registry import make_backend
 
     copy = shutil.copytree(tiny_vlm, tmp_path / "copy")
     context = ContextConfig(backend="transformers", transformers=_settings(copy))

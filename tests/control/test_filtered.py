@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from vlm_case.control.filtered import SafetyFilteredController
-from vlm_case.control.pure_pursuit import PurePursuitController
+from vlm_case.control.pure_pursuit.controller import PurePursuitController
 from vlm_case.loop.compose import run_episode
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.lead import LeadBrakeModel

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, LaneState
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 
 def floats(low: float, high: float) -> st.SearchStrategy[float]:

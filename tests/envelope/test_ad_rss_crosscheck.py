@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 from .strategies import floats
 

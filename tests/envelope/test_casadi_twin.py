@@ -8,7 +8,7 @@ import pytest
 
 from vlm_case.envelope import Action, EnvelopeConfig, EnvelopeTerms, LaneState, evaluate_envelope
 from vlm_case.envelope.casadi_twin import INPUT_NAMES, envelope_function
-from vlm_case.envelope.params import SmoothingWidths
+from vlm_case.envelope.config import SmoothingConfig
 
 SAMPLES = 2000
 
@@ -35,7 +35,7 @@ def _random_inputs(seed: int) -> dict[str, np.ndarray]:
     [
         EnvelopeConfig(),
         EnvelopeConfig(friction_margin=1.0, limit_braking_to_lead=False),
-        EnvelopeConfig(smoothing=SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.1)),
+        EnvelopeConfig(smoothing=SmoothingConfig(speed_mps=0.5, trig=0.02, accel_mps2=0.1)),
     ],
     ids=["default", "paper-literal", "smoothed"],
 )
@@ -58,7 +58,7 @@ def test_twin_matches_numpy_on_random_states(config: EnvelopeConfig) -> None:
 
 
 def test_twin_is_differentiable_where_the_mpc_needs_it() -> None:
-    config = EnvelopeConfig(smoothing=SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.1))
+    config = EnvelopeConfig(smoothing=SmoothingConfig(speed_mps=0.5, trig=0.02, accel_mps2=0.1))
     function = envelope_function(config)
     symbols = [ca.SX.sym(name) for name in INPUT_NAMES]
     outputs = function(*symbols)

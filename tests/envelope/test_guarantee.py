@@ -12,7 +12,6 @@ import dataclasses
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import (
     Action,
     EnvelopeConfig,
@@ -21,6 +20,7 @@ from vlm_case.envelope import (
     lateral_proper_response,
     longitudinal_proper_response,
 )
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 from .strategies import actions, floats, lane_states, thetas
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 from .strategies import actions, floats, friction_coeffs, lane_states, observabilities
 

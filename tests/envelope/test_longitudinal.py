@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
 from vlm_case.envelope.longitudinal import (
     braking_capability_mps2,
     observability_margin_m,
     safe_distance_m,
 )
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 from .strategies import floats, friction_coeffs, lane_states, observabilities
 

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope, filter_action
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 from .strategies import actions, floats, lane_states, thetas
 

@@ -21,9 +21,9 @@ from vlm_case.experiments.catalogue import (
     paper_spec,
 )
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
+from vlm_case.sim.config import RoadConfig
 from vlm_case.sim.lead import LeadProfile
 from vlm_case.sim.scenario import KPH, ScenarioGroup, make_scenario
-from vlm_case.sim.surfaces import RoadConfig
 from vlm_case.validation import ConfigError, InvalidInputError
 
 

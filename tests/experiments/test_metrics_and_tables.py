@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.lateral import clearances_m
-from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.experiments.aggregate import Stat, cell_metrics
 from vlm_case.experiments.tables import (
     MARK,

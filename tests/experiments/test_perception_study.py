@@ -10,7 +10,7 @@ import pytest
 
 from vlm_case.cli.main import main
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import SurrogateErrorMode
+from vlm_case.context.backends.config import SurrogateErrorMode
 from vlm_case.experiments.studies.perception import (
     ACCURACIES,
     CellResult,

@@ -43,7 +43,7 @@ def test_black_ice_is_a_dry_stretch_with_its_own_friction(tmp_path: Path) -> Non
         (RoadSurface.DRY, 0.15),
         (RoadSurface.DRY, None),
     ]
-    from vlm_case.sim.surfaces import RoadConfig
+    from vlm_case.sim.config import RoadConfig
 
     scenario, route = spec.build(RoadConfig())
     start = route.route_start_s_m

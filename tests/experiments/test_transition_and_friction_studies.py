@@ -21,8 +21,8 @@ from vlm_case.experiments.studies.transitions import (
     first_curve,
 )
 from vlm_case.loop.log_schema import RunLog
+from vlm_case.sim.config import RoadConfig
 from vlm_case.sim.route import load_route
-from vlm_case.sim.surfaces import RoadConfig
 
 
 @pytest.mark.parametrize("town", ["town03", "town04"])

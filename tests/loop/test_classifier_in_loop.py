@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import ContextConfig
+from vlm_case.context.config import ContextConfig
 from vlm_case.loop.compose import run_episode
 from vlm_case.sim.scenario import make_scenario
 

@@ -9,14 +9,19 @@ import numpy as np
 import pytest
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.config import (
+    ContextConfig,
+    FrictionTableConfig,
+    MappingConfig,
+    SafeguardConfig,
+)
+from vlm_case.context.in_force import ContextInForce, ContextStatus
 from vlm_case.context.labels import RoadSurface
-from vlm_case.context.mapping import EnvelopeParameters, FrictionTable, MappingConfig
-from vlm_case.context.runner import ContextInForce, ContextStatus
-from vlm_case.context.settings import ContextConfig, SafeguardConfig
 from vlm_case.control.base import ControlOutput, Observation
+from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.loop import camera_feed
 from vlm_case.loop.compose import compose_loop, compose_run, run_episode
-from vlm_case.loop.settings import LoopConfig
+from vlm_case.loop.config import LoopConfig
 from vlm_case.sim.camera.renderer import RendererUnavailableError
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
@@ -75,7 +80,7 @@ def test_the_oracle_answers_the_surface_under_the_car() -> None:
 def test_the_physics_is_not_the_perception() -> None:
     # A mis-calibrated Phi (snow read as mu 0.3) changes what the controller assumes, never
     # the road: the true friction stays the world's 0.2.
-    mapping = MappingConfig(friction=FrictionTable(snow=0.3))
+    mapping = MappingConfig(friction=FrictionTableConfig(snow=0.3))
     config = replace(_config(), mapping=mapping)
     scenario = make_scenario("town03", "N3", 40.0, config.road)
     log = run_episode(scenario, config=config, route=TOWN03).log

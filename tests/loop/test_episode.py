@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlOutput, Observation
-from vlm_case.control.pure_pursuit import PurePursuitController
+from vlm_case.control.pure_pursuit.controller import PurePursuitController
+from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.compose import run_episode
+from vlm_case.loop.config import LoopConfig
 from vlm_case.loop.log_schema import LOG_COLUMNS
 from vlm_case.loop.outcome import Outcome
-from vlm_case.loop.settings import LoopConfig
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario, paper_scenarios
 from vlm_case.validation import InvalidInputError

@@ -11,7 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 import vlm_case.loop.gym_env  # noqa: F401  (registers vlm_case/LaneFollow-v0)
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.mapping import MappingConfig, friction_coeff, observability
+from vlm_case.context.config import MappingConfig
+from vlm_case.context.mapping import friction_coeff, observability
 from vlm_case.context.safeguard import most_conservative_context
 
 # The checker's style advice (normalised action space, finite observation bounds) is not a

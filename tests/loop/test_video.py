@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.loop.compose import run_episode
 from vlm_case.loop.video import envelope_margins, find_ffmpeg, write_video
 from vlm_case.sim.camera.renderer import Renderer

@@ -11,12 +11,13 @@ import pytest
 
 from vlm_case.cli.main import main
 from vlm_case.context.answer import answer_text
+from vlm_case.context.backends.config import TransformersConfig
 from vlm_case.context.backends.vlm_model import load_model, load_processor
-from vlm_case.context.settings import TransformersConfig
 from vlm_case.dataset.records import load_split
 from vlm_case.dataset.render import render_dataset
+from vlm_case.perception.config import FinetuneConfig
 from vlm_case.perception.evaluate import evaluate_folder, read_frame_image
-from vlm_case.perception.finetune import FinetuneSettings, finetune
+from vlm_case.perception.finetune import finetune
 from vlm_case.perception.lora_targets import lora_target_modules
 from vlm_case.perception.vlm_examples import IGNORED, training_example
 from vlm_case.validation import InvalidInputError
@@ -55,7 +56,7 @@ def handful(tmp_path_factory: pytest.TempPathFactory, renderer: object) -> Path:
     return folder
 
 
-def _settings(**changes: Any) -> FinetuneSettings:
+def _settings(**changes: Any) -> FinetuneConfig:
     base = {
         "steps": 300,
         "learning_rate": 1e-2,
@@ -67,7 +68,7 @@ def _settings(**changes: Any) -> FinetuneSettings:
         "max_pixels": PIXELS,
         "device": "cpu",
     }
-    return FinetuneSettings(**{**base, **changes})
+    return FinetuneConfig(**{**base, **changes})
 
 
 def test_the_loss_is_on_the_answer_only(tiny_vlm: Path, handful: Path) -> None:

@@ -24,8 +24,8 @@ def test_the_classifier_backend_never_imports_pytorch() -> None:
     script = (
         "import sys; sys.modules['torch'] = None\n"
         "import numpy as np\n"
-        "from vlm_case.context.backends import make_backend\n"
-        "from vlm_case.context.settings import ContextConfig\n"
+        "from vlm_case.context.backends.registry import make_backend\n"
+        "from vlm_case.context.config import ContextConfig\n"
         "backend = make_backend(ContextConfig(backend='classifier'))\n"
         "print(backend.predict(np.zeros((180, 320, 3), np.uint8))[0])\n"
     )

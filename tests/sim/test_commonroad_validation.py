@@ -26,11 +26,11 @@ from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
 from vehiclemodels.vehicle_dynamics_std import vehicle_dynamics_std
 
 from vlm_case.sim.plant import Plant
-from vlm_case.sim.vehicle import initial_state
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import initial_state
 
 OURS = dataclasses.replace(
-    VehicleParameters(),
+    VehicleConfig(),
     brake_front_share=0.7,
     drive_front_share=0.0,
     traction_control=False,

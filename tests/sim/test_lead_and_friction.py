@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 
 from vlm_case.sim.friction import FrictionProfile
-from vlm_case.sim.lead import LeadBrakeModel, LeadParameters, LeadProfile, LeadVehicle
+from vlm_case.sim.lead import LeadBrakeModel, LeadProfile, LeadSpec, LeadVehicle
 from vlm_case.validation import ConfigError
 
 
 def test_constant_speed_lead_accelerates_at_4_mps2_then_holds() -> None:
-    lead = LeadVehicle(LeadParameters(speed_mps=20.0), start_s_m=0.0, brake_at_s_m=1e9)
+    lead = LeadVehicle(LeadSpec(speed_mps=20.0), start_s_m=0.0, brake_at_s_m=1e9)
     for _ in range(50):  # 2.5 s
         lead.advance(0.05)
     assert lead.speed_mps == pytest.approx(10.0)
@@ -22,7 +22,7 @@ def test_constant_speed_lead_accelerates_at_4_mps2_then_holds() -> None:
 
 
 def test_brake_to_stop_brakes_at_6_mps2_once_past_the_trigger() -> None:
-    parameters = LeadParameters(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=20.0)
+    parameters = LeadSpec(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=20.0)
     lead = LeadVehicle(parameters, start_s_m=0.0, brake_at_s_m=200.0)
     while not lead.braking:
         lead.advance(0.05)
@@ -65,16 +65,14 @@ def test_bad_friction_profiles_are_rejected(
 
 def test_bad_lead_parameters_are_rejected() -> None:
     with pytest.raises(ValueError, match="speed_mps"):
-        LeadParameters(speed_mps=-1.0)
+        LeadSpec(speed_mps=-1.0)
     with pytest.raises(ValueError, match="brake_trigger_fraction"):
-        LeadParameters(brake_trigger_fraction=1.5)
+        LeadSpec(brake_trigger_fraction=1.5)
 
 
 def _stop_on(friction: float, model: LeadBrakeModel) -> tuple[float, float]:
     """Hard-brake from 25 m/s on a uniform road: (largest deceleration, stopping distance)."""
-    parameters = LeadParameters(
-        profile=LeadProfile.BRAKE_TO_STOP, speed_mps=25.0, brake_model=model
-    )
+    parameters = LeadSpec(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=25.0, brake_model=model)
     road = FrictionProfile.uniform(friction)
     lead = LeadVehicle(parameters, start_s_m=0.0, brake_at_s_m=300.0, friction=road.at)
     decelerations = []
@@ -103,6 +101,6 @@ def test_on_snow_the_lead_brakes_at_most_at_its_friction_limit() -> None:
 
 def test_the_lead_accelerates_within_its_grip_too() -> None:
     road = FrictionProfile.uniform(0.2)
-    lead = LeadVehicle(LeadParameters(speed_mps=20.0), 0.0, 1e9, friction=road.at)
+    lead = LeadVehicle(LeadSpec(speed_mps=20.0), 0.0, 1e9, friction=road.at)
     lead.advance(1.0)
     assert lead.speed_mps == pytest.approx(0.95 * 0.2 * 9.81)  # not the commanded 4 m/s^2

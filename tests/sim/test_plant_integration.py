@@ -19,26 +19,21 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from vlm_case.sim.integrator import RK4_STIFFNESS_LIMIT, build_stepper, wheel_stiffness_per_s
 from vlm_case.sim.plant import Plant
-from vlm_case.sim.vehicle import (
-    RK4_STIFFNESS_LIMIT,
-    STATE_NAMES,
-    build_stepper,
-    initial_state,
-    wheel_stiffness_per_s,
-)
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import STATE_NAMES, initial_state
 
 PERIOD_S = 0.05
 FINE_STEP_S = 2e-5
-DEFAULT = VehicleParameters()
+DEFAULT = VehicleConfig()
 WITH_ABS = dataclasses.replace(DEFAULT, abs_enabled=True)
 SPEED = STATE_NAMES.index("speed_mps")
 WHEELS = [STATE_NAMES.index(n) for n in ("front_wheel_speed_radps", "rear_wheel_speed_radps")]
 
 
 @cache
-def _fine(parameters: VehicleParameters) -> ca.Function:
+def _fine(parameters: VehicleConfig) -> ca.Function:
     step = build_stepper(parameters, FINE_STEP_S, round(PERIOD_S / FINE_STEP_S), adaptive=False)
     from vlm_case.sim.plant import compile_stepper
 
@@ -46,7 +41,7 @@ def _fine(parameters: VehicleParameters) -> ca.Function:
 
 
 def _trajectories(
-    parameters: VehicleParameters,
+    parameters: VehicleConfig,
     speed_mps: float,
     steer_rad: float,
     accel_mps2: float,
@@ -67,7 +62,7 @@ def _trajectories(
     return np.asarray(ours), np.asarray(reference)
 
 
-def _slip(parameters: VehicleParameters, states: np.ndarray) -> np.ndarray:
+def _slip(parameters: VehicleConfig, states: np.ndarray) -> np.ndarray:
     """Longitudinal slip of both axles as the plant defines it (straight driving)."""
     speed = states[:, SPEED] * np.cos(states[:, 6])
     floored = np.maximum(speed, parameters.slip_speed_floor_mps)

@@ -6,14 +6,15 @@ from dataclasses import replace
 
 import pytest
 
+from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import RoadSurface
-from vlm_case.context.settings import ContextConfig
+from vlm_case.sim.config import SurfaceFrictionConfig
 from vlm_case.sim.scenario import make_scenario
-from vlm_case.sim.surfaces import SurfaceFriction, SurfaceProfile
+from vlm_case.sim.surfaces import SurfaceProfile
 from vlm_case.validation import ConfigError
 
 DRY, WET, SNOW = RoadSurface.DRY, RoadSurface.WET, RoadSurface.SNOW
-TABLE = SurfaceFriction()
+TABLE = SurfaceFrictionConfig()
 
 
 def test_a_stretch_may_override_the_worlds_friction() -> None:

@@ -8,19 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from vlm_case.control.pure_pursuit import (
-    PurePursuitParameters,
-    SpeedPI,
-    lookahead_m,
-    pure_pursuit_steer_rad,
-)
+from vlm_case.control.pure_pursuit.config import PurePursuitConfig
+from vlm_case.control.pure_pursuit.controller import SpeedPI, lookahead_m, pure_pursuit_steer_rad
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.lateral import footprint_half_width_m
-from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.route import load_route
-from vlm_case.sim.vehicle import initial_state
-from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import InvalidInputError
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import initial_state
 
 G = 9.81
 START_SPEED_MPS = 25.0  # 90 km/h
@@ -52,7 +48,7 @@ def test_braking_at_mu_g_stops_in_the_friction_limited_distance(friction: float)
 
 @pytest.mark.parametrize("friction", [0.2, 0.4, 0.8])
 def test_full_pedal_with_abs_stops_near_the_friction_limit(friction: float) -> None:
-    plant = Plant(dataclasses.replace(VehicleParameters(), abs_enabled=True))
+    plant = Plant(dataclasses.replace(VehicleConfig(), abs_enabled=True))
     result = _brake_to_stop(plant, -10.0, friction)
     expected = START_SPEED_MPS**2 / (2 * friction * G) + START_SPEED_MPS * 0.2
     assert result["distance"] == pytest.approx(expected, rel=0.10)
@@ -62,7 +58,7 @@ def test_full_pedal_with_abs_stops_near_the_friction_limit(friction: float) -> N
 def test_full_pedal_without_abs_locks_the_wheels_and_stops_later(friction: float) -> None:
     locked = _brake_to_stop(Plant(), -10.0, friction)
     with_abs = _brake_to_stop(
-        Plant(dataclasses.replace(VehicleParameters(), abs_enabled=True)), -10.0, friction
+        Plant(dataclasses.replace(VehicleConfig(), abs_enabled=True)), -10.0, friction
     )
     assert locked["locked"]
     assert not with_abs["locked"]
@@ -100,7 +96,7 @@ def test_locked_wheels_lose_lateral_control(friction: float) -> None:
 def _drive_town03(speed_kph: float, friction: float) -> tuple[float, float]:
     """Constant speed along Town03 with pure pursuit; returns (min clearance, s at exit)."""
     route = load_route("town03")
-    controller = PurePursuitParameters()
+    controller = PurePursuitConfig()
     envelope = EnvelopeConfig()
     plant = Plant()
     target = speed_kph / 3.6

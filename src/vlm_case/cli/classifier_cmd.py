@@ -46,12 +46,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def train_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Train and write the weights."""
-    from vlm_case.perception.train import TrainingSettings, train_classifier
+    from vlm_case.perception.config import ClassifierTrainingConfig
+    from vlm_case.perception.train import train_classifier
 
     del config
     if args.epochs < 1 or args.batch_size < 1:
         raise InvalidInputError("--epochs and --batch-size must be >= 1")
-    settings = TrainingSettings(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed)
+    settings = ClassifierTrainingConfig(
+        epochs=args.epochs, batch_size=args.batch_size, seed=args.seed
+    )
     report = train_classifier(
         args.data, args.out, settings, progress=None if args.quiet else sys.stderr
     )

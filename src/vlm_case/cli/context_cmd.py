@@ -9,7 +9,7 @@ from dataclasses import replace
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends import BACKENDS
+from vlm_case.context.backends.registry import BACKENDS
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.context.mapping import to_parameters
 from vlm_case.context.parser import MAX_ANSWER_CHARS, parse_context
@@ -83,7 +83,7 @@ def run_parse(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
 
 def run_eval(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Score the configured (or named) backend through the one evaluation path."""
-    from vlm_case.context.backends import make_backend
+    from vlm_case.context.backends.registry import make_backend
     from vlm_case.perception.evaluate import evaluate_folder
 
     settings = (

@@ -10,13 +10,14 @@ from typing import Any
 
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends import BACKENDS
+from vlm_case.context.backends.registry import BACKENDS
+from vlm_case.control.config import SOLVERS
 from vlm_case.control.mpc.config import SolverKind
+from vlm_case.control.registry import CONTROLLERS
 from vlm_case.experiments.catalogue import PAPER_SEEDS, Group
 from vlm_case.experiments.executors import ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
-from vlm_case.loop.controllers import CONTROLLERS, SOLVERS
 from vlm_case.validation import InvalidInputError
 
 

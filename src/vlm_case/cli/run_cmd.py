@@ -8,10 +8,11 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends import BACKENDS
+from vlm_case.context.backends.registry import BACKENDS
 from vlm_case.context.conditions import CONDITIONS
+from vlm_case.control.config import MPC_CONTROLLERS, SOLVERS
 from vlm_case.control.mpc.config import SolverKind
-from vlm_case.loop.controllers import CONTROLLERS, MPC_CONTROLLERS, SOLVERS
+from vlm_case.control.registry import CONTROLLERS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import InvalidInputError

@@ -10,7 +10,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import Decoding
+from vlm_case.context.backends.config import Decoding
 from vlm_case.validation import InvalidInputError
 
 
@@ -79,10 +79,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def finetune_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Train (or resume) an adapter and report the kept checkpoint."""
-    from vlm_case.perception.finetune import FinetuneSettings, finetune
+    from vlm_case.perception.config import FinetuneConfig
+    from vlm_case.perception.finetune import finetune
 
     del config
-    settings = FinetuneSettings(
+    settings = FinetuneConfig(
         steps=args.steps,
         learning_rate=args.learning_rate,
         warmup_steps=args.warmup_steps,

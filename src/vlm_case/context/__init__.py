@@ -1,5 +1,12 @@
 """Scene context: labels, the instruction prompt, the strict answer parser and the mapping Phi."""
 
+from vlm_case.context.config import (
+    FrictionTableConfig,
+    IlluminationScoresConfig,
+    MappingConfig,
+    TimeOfDayScoresConfig,
+    WeatherScoresConfig,
+)
 from vlm_case.context.labels import (
     FIELD_TYPES,
     IlluminationAssistance,
@@ -8,19 +15,10 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.context.mapping import (
-    NOMINAL_PARAMETERS,
-    EnvelopeParameters,
-    FrictionTable,
-    IlluminationScores,
-    MappingConfig,
-    TimeOfDayScores,
-    WeatherScores,
-    most_conservative_parameters,
-    to_parameters,
-)
+from vlm_case.context.mapping import most_conservative_parameters, to_parameters
 from vlm_case.context.parser import ContextParseError, ParseErrorKind, parse_context
 from vlm_case.context.prompt import CONTEXT_PROMPT, DEFAULT_PROMPT, ContextPrompt
+from vlm_case.envelope.parameters import NOMINAL_PARAMETERS, EnvelopeParameters
 
 __all__ = [
     "CONTEXT_PROMPT",
@@ -30,17 +28,17 @@ __all__ = [
     "ContextParseError",
     "ContextPrompt",
     "EnvelopeParameters",
-    "FrictionTable",
+    "FrictionTableConfig",
     "IlluminationAssistance",
-    "IlluminationScores",
+    "IlluminationScoresConfig",
     "MappingConfig",
     "ParseErrorKind",
     "RoadSurface",
     "SceneContext",
     "TimeOfDay",
-    "TimeOfDayScores",
+    "TimeOfDayScoresConfig",
     "Weather",
-    "WeatherScores",
+    "WeatherScoresConfig",
     "most_conservative_parameters",
     "parse_context",
     "to_parameters",

@@ -3,114 +3,17 @@
 Friction is a table lookup on the road surface (paper Section 3.2, values from the paper);
 forward observability is the equal-weight mean of per-field visibility scores, with the
 illumination score included at night only (paper Eq. 7), clamped to [0, 1]. The score
-values are the project's (SPEC §2): they reproduce o_f(C2) = 0.5 and o_f(C3) = 5/6 as the
-paper states, and order the constant-lead conditions L1 > L3 > L2 > L4 > L5 as the paper's
-measured following gaps do. Every table is configuration and validated on construction.
+values are the project's (docs/design.md, "The mapping Phi"): they reproduce o_f(C2) = 0.5 and
+o_f(C3) = 5/6 as the paper states, and order the constant-lead conditions L1 > L3 > L2 > L4 >
+L5 as the paper's measured following gaps do. Every table is configuration and validated on
+construction.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
-from vlm_case.context.labels import (
-    ALL_CONTEXTS,
-    RoadSurface,
-    SceneContext,
-    TimeOfDay,
-)
-from vlm_case.validation import ConfigError, require_in_range
-
-
-@dataclass(frozen=True, slots=True)
-class EnvelopeParameters:
-    """theta = [mu, o_f]: what the vehicle can do and what it can know (paper Eq. 3).
-
-    Attributes:
-        friction_coeff: tyre-road friction coefficient mu, in (0, 1].
-        observability: forward observability o_f, in [0, 1] (1 = ideal perception).
-    """
-
-    friction_coeff: float
-    observability: float
-
-    def __post_init__(self) -> None:
-        require_in_range("friction_coeff", self.friction_coeff, 0.0, 1.0, low_inclusive=False)
-        require_in_range("observability", self.observability, 0.0, 1.0)
-
-
-NOMINAL_PARAMETERS = EnvelopeParameters(friction_coeff=0.8, observability=1.0)
-"""Good conditions (dry, clear day): the values the Fixed-Envelope baseline freezes."""
-
-
-@dataclass(frozen=True, slots=True)
-class FrictionTable:
-    """Friction coefficient per road-surface label (paper: 0.8 / 0.4 / 0.2)."""
-
-    dry: float = 0.8
-    wet: float = 0.4
-    snow: float = 0.2
-
-    def __post_init__(self) -> None:
-        for name in ("dry", "wet", "snow"):
-            require_in_range(name, getattr(self, name), 0.0, 1.0, low_inclusive=False)
-        if not self.dry >= self.wet >= self.snow:
-            raise ConfigError(
-                f"friction: expected dry >= wet >= snow, got {self.dry}, {self.wet}, {self.snow}"
-            )
-
-    def lookup(self, surface: RoadSurface) -> float:
-        """Friction coefficient for a road surface."""
-        return float(getattr(self, surface.value))
-
-
-@dataclass(frozen=True, slots=True)
-class WeatherScores:
-    """Visibility score per weather label."""
-
-    clear: float = 1.0
-    heavy_rain: float = 0.5
-    dense_fog: float = 0.5
-
-    def __post_init__(self) -> None:
-        _check_scores(self, ("clear", "heavy_rain", "dense_fog"))
-
-
-@dataclass(frozen=True, slots=True)
-class TimeOfDayScores:
-    """Visibility score per time-of-day label."""
-
-    day: float = 1.0
-    night: float = 0.5
-
-    def __post_init__(self) -> None:
-        _check_scores(self, ("day", "night"))
-
-
-@dataclass(frozen=True, slots=True)
-class IlluminationScores:
-    """Visibility score per illumination-assistance label (used at night only)."""
-
-    none: float = 0.0
-    partial: float = 0.5
-    strong: float = 1.0
-
-    def __post_init__(self) -> None:
-        _check_scores(self, ("none", "partial", "strong"))
-
-
-def _check_scores(table: object, names: tuple[str, ...]) -> None:
-    for name in names:
-        require_in_range(name, getattr(table, name), 0.0, 1.0)
-
-
-@dataclass(frozen=True, slots=True)
-class MappingConfig:
-    """The calibrated tables of Phi."""
-
-    friction: FrictionTable = field(default_factory=FrictionTable)
-    weather: WeatherScores = field(default_factory=WeatherScores)
-    time_of_day: TimeOfDayScores = field(default_factory=TimeOfDayScores)
-    illumination: IlluminationScores = field(default_factory=IlluminationScores)
+from vlm_case.context.config import MappingConfig
+from vlm_case.context.labels import ALL_CONTEXTS, SceneContext, TimeOfDay
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 
 def friction_coeff(context: SceneContext, config: MappingConfig) -> float:

@@ -25,7 +25,6 @@ returns the context in force with its age and status:
 from __future__ import annotations
 
 import concurrent.futures
-import enum
 import math
 import time
 from dataclasses import dataclass
@@ -38,34 +37,10 @@ from vlm_case.context.backends.base import (
     ContextRequest,
     validate_answer,
 )
+from vlm_case.context.config import ContextConfig, MappingConfig
+from vlm_case.context.in_force import ContextInForce, ContextStatus
 from vlm_case.context.labels import SceneContext
-from vlm_case.context.mapping import MappingConfig
 from vlm_case.context.safeguard import Safeguard
-from vlm_case.context.settings import ContextConfig
-
-
-class ContextStatus(enum.StrEnum):
-    """Where the context in force comes from."""
-
-    WAITING = "waiting"  # no answer accepted yet: the most conservative context
-    CURRENT = "current"  # from an accepted answer, within the staleness limit
-    STALE = "stale"  # the last one grew too old: the most conservative context
-
-
-@dataclass(frozen=True, slots=True)
-class ContextInForce:
-    """The context the controller is handed, with how old it is and where it comes from.
-
-    Attributes:
-        context: the context in force.
-        age_s: time since the frame of the last accepted answer was captured (inf before
-            the first).
-        status: waiting, current or stale.
-    """
-
-    context: SceneContext
-    age_s: float
-    status: ContextStatus
 
 
 @dataclass(frozen=True, slots=True)

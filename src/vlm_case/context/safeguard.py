@@ -24,12 +24,12 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, replace
 
+from vlm_case.context.config import MappingConfig, SafeguardConfig
 from vlm_case.context.labels import (
     ALL_CONTEXTS,
     SceneContext,
 )
-from vlm_case.context.mapping import MappingConfig, friction_coeff, observability
-from vlm_case.context.settings import SafeguardConfig
+from vlm_case.context.mapping import friction_coeff, observability
 
 
 class Group(enum.StrEnum):

@@ -10,9 +10,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.context.mapping import EnvelopeParameters
-from vlm_case.context.runner import ContextInForce
+from vlm_case.context.in_force import ContextInForce
 from vlm_case.envelope.envelope import LaneState
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 FloatArray = NDArray[np.float64]
 

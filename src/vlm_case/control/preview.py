@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.friction_circle import friction_limit_mps2
-from vlm_case.envelope.params import EnvelopeConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -6,6 +6,7 @@ imported on demand), the RSS proper response used to check the guarantee, and a 
 that pairs the envelope with any controller.
 """
 
+from vlm_case.envelope.config import EnvelopeConfig, SmoothingConfig
 from vlm_case.envelope.envelope import (
     DEFAULT_LANE_WIDTH_M,
     MEMBERSHIP_TOL,
@@ -16,7 +17,6 @@ from vlm_case.envelope.envelope import (
     envelope_terms,
     evaluate_envelope,
 )
-from vlm_case.envelope.params import EnvelopeConfig, SmoothingWidths
 from vlm_case.envelope.proper_response import (
     LateralResponse,
     LongitudinalResponse,
@@ -36,7 +36,7 @@ __all__ = [
     "LaneState",
     "LateralResponse",
     "LongitudinalResponse",
-    "SmoothingWidths",
+    "SmoothingConfig",
     "envelope_terms",
     "evaluate_envelope",
     "filter_action",

@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import casadi as ca
 
+from vlm_case.casadi_ops import CASADI
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import EnvelopeTerms, envelope_terms
-from vlm_case.envelope.ops import MathOps
-from vlm_case.envelope.params import EnvelopeConfig
-
-CASADI = MathOps(ca.sqrt, ca.sin, ca.cos, ca.tan, ca.fabs, ca.fmax, ca.fmin, ca.power)
-"""The CasADi backend."""
 
 INPUT_NAMES: tuple[str, ...] = (
     "lateral_offset_m",

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.friction_circle import (
     friction_margin_mps2,
     friction_usage,
@@ -34,8 +34,8 @@ from vlm_case.envelope.longitudinal import (
     rss_distance_m,
     safe_distance_m,
 )
-from vlm_case.envelope.ops import NUMPY, MathOps
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
+from vlm_case.ops import NUMPY, MathOps
 from vlm_case.validation import InvalidInputError
 
 FloatArray = NDArray[np.float64]

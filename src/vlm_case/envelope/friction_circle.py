@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from vlm_case.envelope.ops import NUMPY, MathOps
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.config import EnvelopeConfig
+from vlm_case.ops import NUMPY, MathOps
 
 
 def friction_limit_mps2(friction_coeff: Any, config: EnvelopeConfig) -> Any:

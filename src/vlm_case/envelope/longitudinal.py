@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.friction_circle import friction_limit_mps2
-from vlm_case.envelope.ops import NUMPY, MathOps, smooth_max, smooth_min
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.ops import NUMPY, MathOps, smooth_max, smooth_min
 
 
 def braking_capability_mps2(

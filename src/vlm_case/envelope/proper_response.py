@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.lateral import footprint_half_width_m
-from vlm_case.envelope.params import EnvelopeConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlm_case.context.mapping import EnvelopeParameters
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
 from vlm_case.envelope.friction_circle import friction_limit_mps2
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.mpc.controller import MpcController
+from vlm_case.control.registry import build_controller
+from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.loop.compose import compose_run
-from vlm_case.loop.controllers import build_controller
 from vlm_case.sim.scenario import make_scenario
 
 _NO_ROUTE: Any = None
@@ -80,6 +80,15 @@ def _with_solver(config: VlmCaseConfig, solver: SolverKind) -> VlmCaseConfig:
     return replace(config, controller=replace(config.controller, name="case-mpc", mpc=mpc))
 
 
+def _mpc(config: VlmCaseConfig) -> MpcController:
+    """The MPC ``config`` names (it needs no course)."""
+    controller = build_controller(
+        config.controller, config.envelope, config.vehicle, config.loop.control_period_s, _NO_ROUTE
+    )
+    assert isinstance(controller, MpcController)
+    return controller
+
+
 def record_episode(
     config: VlmCaseConfig,
     town: str = "town04",
@@ -89,8 +98,7 @@ def record_episode(
     """The observations of one closed-loop CASE-MPC (fatrop) run."""
     recording = _with_solver(config, SolverKind.FATROP)
     scenario = make_scenario(town, condition, speed_kph, recording.road)
-    inner = build_controller(recording, _NO_ROUTE)
-    assert isinstance(inner, MpcController)
+    inner = _mpc(recording)
     recorder = _Recorder(inner)
     compose_run(recording, scenario, controller=recorder).drive()
     return list(recorder.steps)
@@ -101,8 +109,7 @@ def replay(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """Solve times (s), iterations, fallback flags, actions of one mode; compiled or not."""
     mode = _with_solver(config, solver)
-    controller = build_controller(mode, _NO_ROUTE)
-    assert isinstance(controller, MpcController)
+    controller = _mpc(mode)
     times, iterations, fallbacks, actions = [], [], [], []
     for observation, theta in steps:
         start = time.perf_counter()

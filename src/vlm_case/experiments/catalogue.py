@@ -17,7 +17,8 @@ from dataclasses import dataclass, field, replace
 from vlm_case.context.conditions import get_condition
 from vlm_case.context.labels import RoadSurface, SceneContext
 from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions
-from vlm_case.sim.lead import LeadParameters, LeadProfile
+from vlm_case.sim.config import RoadConfig
+from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.route import TOWNS, Route, load_route, read_route_csv, route_from_samples
 from vlm_case.sim.scenario import (
     EGO_TARGET_WITH_LEAD_KPH,
@@ -26,7 +27,7 @@ from vlm_case.sim.scenario import (
     Scenario,
     ScenarioGroup,
 )
-from vlm_case.sim.surfaces import RoadConfig, SurfaceProfile
+from vlm_case.sim.surfaces import SurfaceProfile
 from vlm_case.validation import ConfigError, require_finite, require_in_range, require_positive
 
 
@@ -140,7 +141,7 @@ class ScenarioSpec:
     context: SceneContext
     conditions: CarlaConditions
     target_speed_mps: float
-    lead: LeadParameters | None
+    lead: LeadSpec | None
     surfaces: tuple[SurfaceChange, ...] = ()
     swept_speed_kph: float = 0.0
 
@@ -195,7 +196,7 @@ def paper_spec(town: str, condition_id: str, speed_kph: float) -> ScenarioSpec:
             if group is ScenarioGroup.LEAD_BRAKING
             else LeadProfile.CONSTANT_SPEED
         )
-        lead = LeadParameters(profile=profile, speed_mps=speed_kph * KPH)
+        lead = LeadSpec(profile=profile, speed_mps=speed_kph * KPH)
         target_kph = EGO_TARGET_WITH_LEAD_KPH[town]
     return ScenarioSpec(
         scenario_id=f"{town}-{condition.condition_id}-{round(speed_kph)}",

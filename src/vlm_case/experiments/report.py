@@ -15,14 +15,16 @@ import os
 import platform
 import subprocess
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from vlm_case import __version__
 from vlm_case.config import VlmCaseConfig, dump_config
 from vlm_case.experiments.aggregate import LANE_KEEPING_FAILURES, by_cell
-from vlm_case.experiments.perception_table import table1_markdown
+from vlm_case.experiments.perception_table import PerceptionRow, table1_markdown
 from vlm_case.experiments.studies.report_section import study_sections
+from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.experiments.tables import (
     CONDITION_LABELS,
     CONTROLLER_LABELS,
@@ -32,8 +34,28 @@ from vlm_case.experiments.tables import (
     to_markdown,
 )
 
-if TYPE_CHECKING:
-    from vlm_case.experiments.reproduce import ReproduceResult
+
+@dataclass(frozen=True)
+class ReproduceResult:
+    """What ``reproduce`` wrote and measured."""
+
+    out: Path
+    report: Path
+    sweep: SweepSummary
+    runs: int
+    tables: list[Table]
+    figures: dict[str, list[Path]]
+    perception: list[PerceptionRow]
+    perception_note: str
+    wall_s: float
+    history: list[dict[str, Any]]
+
+
+def timing_summary(records: list[dict[str, Any]]) -> dict[str, float]:
+    """Where the runs' wall time went, summed over runs (seconds)."""
+    keys = ("wall_s", "compose_s", "drive_s", "controller_s", "encode_s")
+    return {key: sum(float(r["timings"].get(key, 0.0)) for r in records) for key in keys}
+
 
 REASONS: dict[str, str] = {
     "longitudinal": (
@@ -326,8 +348,6 @@ def write_report(
     command: str,
 ) -> Path:
     """Write ``REPORT.md`` (see module docstring)."""
-    from vlm_case.experiments.reproduce import timing_summary
-
     sweep = result.sweep
     timing = timing_summary(records)
     total = timing["wall_s"] or 1.0

@@ -16,24 +16,22 @@ sweep.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.catalogue import GROUP_CONTROLLERS, PAPER_SEEDS, Group, paper_spec
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.figures import write_figures
 from vlm_case.experiments.perception_table import (
-    PerceptionRow,
     classifier_row,
     published_rows,
     write_table1,
 )
+from vlm_case.experiments.report import ReproduceResult, write_report
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
 from vlm_case.experiments.store import ResultStore
-from vlm_case.experiments.sweep import SweepSummary, run_sweep
-from vlm_case.experiments.tables import Table, write_tables
+from vlm_case.experiments.sweep import run_sweep
+from vlm_case.experiments.tables import write_tables
 from vlm_case.sim.scenario import TOWN_SPEEDS_KPH
 from vlm_case.validation import UnavailableError
 
@@ -62,22 +60,6 @@ def reproduce_runs(config: VlmCaseConfig, *, quick: bool) -> list[RunSpec]:
     return runs
 
 
-@dataclass(frozen=True)
-class ReproduceResult:
-    """What ``reproduce`` wrote and measured."""
-
-    out: Path
-    report: Path
-    sweep: SweepSummary
-    runs: int
-    tables: list[Table]
-    figures: dict[str, list[Path]]
-    perception: list[PerceptionRow]
-    perception_note: str
-    wall_s: float
-    history: list[dict[str, Any]]
-
-
 def reproduce(
     out: Path,
     config: VlmCaseConfig,
@@ -90,8 +72,6 @@ def reproduce(
     command: str = "vlm-case reproduce",
 ) -> ReproduceResult:
     """Run what the store lacks, then write the tables, figures and REPORT.md (see module)."""
-    from vlm_case.experiments.report import write_report
-
     start = time.perf_counter()
     runs = reproduce_runs(config, quick=quick)
     sweep = run_sweep(
@@ -129,9 +109,3 @@ def reproduce(
     )
     write_report(result, records, config, quick=quick, command=command)
     return result
-
-
-def timing_summary(records: list[dict[str, Any]]) -> dict[str, float]:
-    """Where the runs' wall time went, summed over runs (seconds)."""
-    keys = ("wall_s", "compose_s", "drive_s", "controller_s", "encode_s")
-    return {key: sum(float(r["timings"].get(key, 0.0)) for r in records) for key in keys}

@@ -16,7 +16,7 @@ A file holds a list under ``scenarios``; each entry describes one scenario::
                                            # friction, e.g. black ice that looks dry)
 
 Paths are relative to the YAML file. ``lead`` takes every field of
-:class:`~vlm_case.sim.lead.LeadParameters` (``speed_kph`` in place of ``speed_mps``). Any
+:class:`~vlm_case.sim.lead.LeadSpec` (``speed_kph`` in place of ``speed_mps``). Any
 unknown key, missing field or bad value is a :class:`ConfigError` naming the file and the
 field (``FILE: scenarios[2].lead.speed_kph: must be > 0``).
 """
@@ -31,7 +31,7 @@ from vlm_case.context.conditions import CONDITIONS, get_condition
 from vlm_case.context.labels import RoadSurface
 from vlm_case.experiments.catalogue import RouteSpec, ScenarioSpec, SurfaceChange
 from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, conditions_from_mapping, labels_for
-from vlm_case.sim.lead import LeadParameters, LeadProfile
+from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.route import TOWNS, RouteError, route_csv_text
 from vlm_case.sim.scenario import KPH, ScenarioGroup
 from vlm_case.validation import (
@@ -156,7 +156,7 @@ def _look(entry: dict[str, Any], where: str) -> tuple[str, Any, Any]:
     return "custom", labels_for(conditions), conditions
 
 
-def _lead(value: Any, where: str) -> LeadParameters:
+def _lead(value: Any, where: str) -> LeadSpec:
     if not isinstance(value, dict):
         raise ConfigError(f"{where}: expected a mapping")
     values = dict(value)
@@ -166,7 +166,7 @@ def _lead(value: Any, where: str) -> LeadParameters:
         raise ConfigError(f"{where}.speed_kph: missing")
     values["speed_mps"] = _positive(values.pop("speed_kph"), f"{where}.speed_kph") * KPH
     try:
-        return from_mapping(LeadParameters, values, path=where)
+        return from_mapping(LeadSpec, values, path=where)
     except ValueError as error:
         text = str(error)
         raise ConfigError(text if text.startswith(where) else f"{where}.{text}") from None

@@ -21,14 +21,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends import ContextBackend, make_backend
-from vlm_case.context.mapping import EnvelopeParameters, to_parameters
-from vlm_case.context.runner import ContextInForce, ContextRunner, ContextStatus
+from vlm_case.context.backends import ContextBackend
+from vlm_case.context.backends.registry import make_backend
+from vlm_case.context.in_force import ContextInForce, ContextStatus
+from vlm_case.context.mapping import to_parameters
+from vlm_case.context.runner import ContextRunner
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.friction_circle import friction_usage, lateral_accel_mps2
 from vlm_case.envelope.lateral import clearances_m
+from vlm_case.envelope.parameters import EnvelopeParameters
+from vlm_case.estimation.friction import FrictionEstimator
 from vlm_case.loop.camera_feed import CameraFeed
-from vlm_case.loop.friction_estimate import FrictionEstimator
 from vlm_case.loop.log_schema import LogRecorder
 from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
 from vlm_case.loop.outcome import (
@@ -44,11 +47,11 @@ from vlm_case.sim.lead import LeadVehicle
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import Scenario
-from vlm_case.sim.vehicle import initial_state
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import initial_state
 
 
-def _action_problem(output: ControlOutput, vehicle: VehicleParameters) -> str:
+def _action_problem(output: ControlOutput, vehicle: VehicleConfig) -> str:
     """Why an action cannot be applied ("" if it can)."""
     try:
         accel, steer = float(output.accel_mps2), float(output.steer_rad)

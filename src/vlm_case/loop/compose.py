@@ -17,10 +17,10 @@ from typing import Protocol
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends import ContextBackend
 from vlm_case.control.base import Controller
+from vlm_case.control.registry import build_controller
 from vlm_case.loop.closed_loop import ClosedLoop
-from vlm_case.loop.controllers import build_controller
 from vlm_case.loop.result import EpisodeResult
-from vlm_case.sim.lead import LeadParameters
+from vlm_case.sim.lead import LeadSpec
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import Scenario
 from vlm_case.validation import InvalidInputError
@@ -66,7 +66,7 @@ class HasSpeeds(Protocol):
     def target_speed_mps(self) -> float: ...
 
     @property
-    def lead(self) -> LeadParameters | None: ...
+    def lead(self) -> LeadSpec | None: ...
 
 
 def check_speeds(scenario: HasSpeeds, config: VlmCaseConfig) -> None:
@@ -125,7 +125,12 @@ def compose_run(
             (it then drives with whatever it was built with; the loop still uses ``config``).
     """
     loop = compose_loop(config, scenario, seed=seed, route=route, backend=backend)
-    driver = controller if controller is not None else build_controller(config, loop.route)
+    driver = controller
+    if driver is None:
+        period = config.loop.control_period_s
+        driver = build_controller(
+            config.controller, config.envelope, config.vehicle, period, loop.route
+        )
     return ComposedRun(loop, driver)
 
 

@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 from PIL import Image, ImageDraw, ImageFont
 
 from vlm_case.context.conditions import get_condition
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
-from vlm_case.envelope.params import EnvelopeConfig
 from vlm_case.sim.camera.appearance import appearance_for
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.camera.scene import TOWN_LAYOUTS, SceneLayout

@@ -1,6 +1,6 @@
 """LoRA fine-tuning of Qwen3-VL on a dataset folder (``vlm-case vlm finetune``).
 
-The paper's recipe is the default (:class:`FinetuneSettings`): rank 16, alpha 32, the query
+The paper's recipe is the default (:class:`FinetuneConfig`): rank 16, alpha 32, the query
 and value projections of the language model's last twelve decoder layers, 2,000 optimizer
 steps at 1e-4 with a batch of one frame accumulated over eight, loss on the answer only.
 
@@ -30,9 +30,10 @@ from typing import IO, Any
 import numpy as np
 
 from vlm_case.context.backends.base import BackendError
+from vlm_case.context.backends.config import TransformersConfig
 from vlm_case.context.backends.vlm_model import VlmProcessor, load_model, load_processor
-from vlm_case.context.settings import TransformersConfig
 from vlm_case.dataset.records import LabelledFrame, load_split
+from vlm_case.perception.config import FinetuneConfig
 from vlm_case.perception.evaluate import evaluate, read_frame_image
 from vlm_case.perception.finetune_folder import (
     FORMAT,
@@ -46,66 +47,10 @@ from vlm_case.perception.finetune_folder import (
 )
 from vlm_case.perception.lora_targets import lora_target_modules
 from vlm_case.perception.vlm_examples import training_example
-from vlm_case.validation import ConfigError, InvalidInputError, UnavailableError
+from vlm_case.validation import InvalidInputError, UnavailableError
 
-
-@dataclass(frozen=True, slots=True)
-class FinetuneSettings:
-    """How the adapter is trained (defaults: the paper's recipe).
-
-    Attributes:
-        steps: optimizer steps.
-        learning_rate: AdamW's peak rate, reached after the warm-up, then a cosine decay to
-            zero (:func:`learning_rate_at`).
-        warmup_steps: linear warm-up from 0.
-        grad_accumulation: frames per optimizer step (one frame per forward pass).
-        rank, alpha, dropout: the LoRA update's rank, scaling and dropout.
-        last_layers: how many of the language model's last decoder layers are adapted.
-        eval_every: steps between validations (and checkpoints).
-        val_frames: validate on the first this many validation frames (None: all).
-        max_pixels: frames are scaled to at most this many pixels.
-        quantize_4bit: QLoRA: the base weights in 4-bit NF4 (needs a CUDA GPU and
-            bitsandbytes); the vision tower and the output head stay unquantised.
-        gradient_checkpointing: recompute activations in the backward pass (less memory).
-        dtype: the base weights' type (``auto``: bfloat16 on a GPU that has it).
-        device: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``.
-        seed: seeds the adapter's initial weights, the frame order and the dropout.
-    """
-
-    steps: int = 2000
-    learning_rate: float = 1e-4
-    warmup_steps: int = 50
-    grad_accumulation: int = 8
-    rank: int = 16
-    alpha: float = 32.0
-    dropout: float = 0.05
-    last_layers: int = 12
-    eval_every: int = 250
-    val_frames: int | None = None
-    max_pixels: int = 1280 * 720
-    quantize_4bit: bool = False
-    gradient_checkpointing: bool = False
-    dtype: str = "auto"
-    device: str = "auto"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("steps", "grad_accumulation", "rank", "last_layers", "eval_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
-        if self.warmup_steps < 0:
-            raise ConfigError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ConfigError(f"learning_rate: expected > 0, got {self.learning_rate}")
-        if not (math.isfinite(self.alpha) and self.alpha > 0):
-            raise ConfigError(f"alpha: expected > 0, got {self.alpha}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ConfigError(f"dropout: expected 0 <= dropout < 1, got {self.dropout}")
-        if self.val_frames is not None and self.val_frames < 1:
-            raise ConfigError(f"val_frames: expected >= 1 or none, got {self.val_frames}")
-        # The device, dtype and pixel limit are checked as the backend checks them.
-        TransformersConfig(device=self.device, dtype=self.dtype, max_pixels=self.max_pixels)
+PAPER_RECIPE = FinetuneConfig()
+"""The paper's fine-tuning recipe (the defaults)."""
 
 
 @dataclass(frozen=True)
@@ -147,11 +92,11 @@ def _torch() -> Any:
     return torch
 
 
-def _identity(model: str, data: Path, settings: FinetuneSettings) -> dict[str, Any]:
+def _identity(model: str, data: Path, settings: FinetuneConfig) -> dict[str, Any]:
     return {"format": FORMAT, "model": model, "data": str(Path(data).resolve()), **asdict(settings)}
 
 
-def _quantization(settings: FinetuneSettings, torch: Any) -> Any:
+def _quantization(settings: FinetuneConfig, torch: Any) -> Any:
     if not settings.quantize_4bit:
         return None
     if not torch.cuda.is_available():
@@ -170,7 +115,7 @@ def _quantization(settings: FinetuneSettings, torch: Any) -> Any:
     )
 
 
-def _adapted_model(model_id: str, settings: FinetuneSettings, torch: Any) -> Any:
+def _adapted_model(model_id: str, settings: FinetuneConfig, torch: Any) -> Any:
     from peft import LoraConfig, get_peft_model, prepare_model_for_kbit_training
 
     torch.manual_seed(settings.seed)
@@ -198,7 +143,7 @@ def _adapted_model(model_id: str, settings: FinetuneSettings, torch: Any) -> Any
     return get_peft_model(base, lora)
 
 
-def learning_rate_at(step: int, settings: FinetuneSettings) -> float:
+def learning_rate_at(step: int, settings: FinetuneConfig) -> float:
     """The rate of optimizer step ``step`` (from 0): a linear warm-up, then a cosine decay
     to zero at the last step (the paper gives the peak rate, not a schedule; this is the
     usual one of LoRA recipes)."""
@@ -229,7 +174,7 @@ def finetune(
     model_id: str,
     data: Path,
     out: Path,
-    settings: FinetuneSettings = FinetuneSettings(),
+    settings: FinetuneConfig = PAPER_RECIPE,
     overwrite: bool = False,
     progress: IO[str] | None = None,
 ) -> FinetuneReport:
@@ -327,7 +272,7 @@ def finetune(
 
 def _report(
     stream: IO[str] | None,
-    settings: FinetuneSettings,
+    settings: FinetuneConfig,
     step: int,
     losses: list[float],
     record: dict[str, Any],

@@ -36,6 +36,7 @@ from vlm_case.context.backends.classifier_net import (
     ClassifierWeights,
     forward,
 )
+from vlm_case.perception.config import ClassifierTrainingConfig
 from vlm_case.perception.frames import FrameSet, load_frames
 from vlm_case.validation import UnavailableError
 
@@ -57,27 +58,6 @@ def _torch() -> Any:
             "training the classifier needs PyTorch: pip install 'vlm-case[train]'"
         ) from None
     return torch
-
-
-@dataclass(frozen=True, slots=True)
-class TrainingSettings:
-    """How the classifier is trained.
-
-    Attributes:
-        epochs: passes over the training split.
-        batch_size: frames per step.
-        learning_rate: AdamW's peak rate (cosine decay to 0 over the epochs).
-        weight_decay: AdamW's weight decay.
-        seed: seeds the initial weights, the order and the mirroring.
-        threads: PyTorch threads (0: PyTorch's default).
-    """
-
-    epochs: int = 30
-    batch_size: int = 64
-    learning_rate: float = 3e-3
-    weight_decay: float = 1e-4
-    seed: int = 0
-    threads: int = 0
 
 
 @dataclass(frozen=True)
@@ -171,12 +151,12 @@ def export_weights(
 def train_classifier(
     data: Path,
     out: Path,
-    settings: TrainingSettings | None = None,
+    settings: ClassifierTrainingConfig | None = None,
     progress: IO[str] | None = sys.stderr,
 ) -> TrainingReport:
     """Train on ``data``'s train split, select on its val split, write ``out`` (module doc)."""
     torch = _torch()
-    chosen = settings if settings is not None else TrainingSettings()
+    chosen = settings if settings is not None else ClassifierTrainingConfig()
     start = time.perf_counter()
     if chosen.threads:
         torch.set_num_threads(chosen.threads)

@@ -7,9 +7,6 @@ from dataclasses import dataclass
 
 from vlm_case.validation import ConfigError, require_finite, require_in_range
 
-GRAVITY_MPS2 = 9.81
-"""g, as the plant and the lead use it."""
-
 
 @dataclass(frozen=True, slots=True)
 class FrictionProfile:

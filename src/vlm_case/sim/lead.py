@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from vlm_case.sim.friction import GRAVITY_MPS2
+from vlm_case.constants import GRAVITY_MPS2
 from vlm_case.validation import require_in_range, require_non_negative, require_positive
 
 
@@ -40,7 +40,7 @@ class LeadBrakeModel(enum.StrEnum):
 
 
 @dataclass(frozen=True, slots=True)
-class LeadParameters:
+class LeadSpec:
     """A lead vehicle's profile.
 
     Attributes:
@@ -96,7 +96,7 @@ class LeadVehicle:
 
     def __init__(
         self,
-        parameters: LeadParameters,
+        parameters: LeadSpec,
         start_s_m: float,
         brake_at_s_m: float,
         friction: Callable[[float], float] = _uniform_dry,

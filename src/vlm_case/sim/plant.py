@@ -1,6 +1,6 @@
 """The plant as an object: state, one control period per call, compiled when a C compiler exists.
 
-:class:`Plant` advances the vehicle of :mod:`vlm_case.sim.vehicle` by one control period (held
+:class:`Plant` advances the vehicle of :mod:`vlm_case.vehicle.dynamics` by one control period (held
 command, held road friction) per :meth:`Plant.advance`. The CasADi stepper runs either
 interpreted (CasADi's virtual machine, always available) or compiled to a shared library with
 the system C compiler and cached on disk, which is about 2.5x faster; ``backend="auto"``
@@ -18,9 +18,10 @@ import casadi as ca
 import numpy as np
 
 from vlm_case.codegen import CompileError, CompileMode, load_compiled
-from vlm_case.sim.vehicle import STATE_NAMES, FloatArray, PlantState, build_stepper
-from vlm_case.sim.vehicle_params import VehicleParameters
+from vlm_case.sim.integrator import build_stepper
 from vlm_case.validation import InvalidInputError, require_in_range
+from vlm_case.vehicle.config import VehicleConfig
+from vlm_case.vehicle.state import STATE_NAMES, FloatArray, PlantState
 
 
 def compile_stepper(function: ca.Function) -> ca.Function:
@@ -50,13 +51,13 @@ class Plant:
 
     def __init__(
         self,
-        parameters: VehicleParameters | None = None,
+        parameters: VehicleConfig | None = None,
         *,
         dt_s: float = 0.001,
         period_s: float = 0.05,
         backend: CompileMode | str = CompileMode.AUTO,
     ) -> None:
-        self.parameters = parameters if parameters is not None else VehicleParameters()
+        self.parameters = parameters if parameters is not None else VehicleConfig()
         require_in_range("dt_s", dt_s, 0.0, 0.002, low_inclusive=False)
         substeps = round(period_s / dt_s)
         if substeps < 1 or abs(substeps * dt_s - period_s) > 1e-9:

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field, replace
 from vlm_case.context.conditions import get_condition
 from vlm_case.context.labels import SceneContext
 from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions
+from vlm_case.sim.config import RoadConfig, SurfaceFrictionConfig
 from vlm_case.sim.friction import FrictionProfile
-from vlm_case.sim.lead import LeadBrakeModel, LeadParameters, LeadProfile
-from vlm_case.sim.surfaces import RoadConfig, SurfaceFriction, SurfaceProfile
+from vlm_case.sim.lead import LeadBrakeModel, LeadProfile, LeadSpec
+from vlm_case.sim.surfaces import SurfaceProfile
 from vlm_case.validation import InvalidInputError, require_positive
 
 KPH = 1.0 / 3.6
@@ -69,9 +70,9 @@ class Scenario:
     context: SceneContext
     group: ScenarioGroup
     target_speed_mps: float
-    lead: LeadParameters | None
+    lead: LeadSpec | None
     surfaces: SurfaceProfile | None = None
-    road_friction: SurfaceFriction = field(default_factory=SurfaceFriction)
+    road_friction: SurfaceFrictionConfig = field(default_factory=SurfaceFrictionConfig)
     conditions: CarlaConditions | None = None
     name: str | None = None
 
@@ -162,7 +163,7 @@ def make_scenario(
         if group is ScenarioGroup.LEAD_BRAKING
         else LeadProfile.CONSTANT_SPEED
     )
-    lead = LeadParameters(profile=profile, speed_mps=speed_kph * KPH)
+    lead = LeadSpec(profile=profile, speed_mps=speed_kph * KPH)
     target = EGO_TARGET_WITH_LEAD_KPH[key] * KPH
     return Scenario(
         key,

@@ -1,8 +1,8 @@
 """The road's surfaces along the course, and the friction each really has.
 
-The physics is not the perception: :class:`RoadConfig` is the simulator's own table of the
-true friction per surface, a setting of the world. The perception mapping Phi
-(:class:`vlm_case.context.mapping.FrictionTable`) is what the controller *assumes* a surface
+The physics is not the perception: the true friction of each surface is a setting of the
+world (:class:`vlm_case.sim.config.RoadConfig`), apart from what the perception mapping Phi
+(:class:`vlm_case.context.config.FrictionTableConfig`) makes the controller *assume* a surface
 means; the two start out equal (the paper calibrated Phi in CARLA so that they are), and a
 study may mis-calibrate either without changing the other.
 """
@@ -10,39 +10,12 @@ study may mis-calibrate either without changing the other.
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from vlm_case.context.labels import RoadSurface
+from vlm_case.sim.config import SurfaceFrictionConfig
 from vlm_case.sim.friction import FrictionProfile
 from vlm_case.validation import ConfigError, require_finite, require_in_range
-
-
-@dataclass(frozen=True, slots=True)
-class SurfaceFriction:
-    """The true tyre-road friction coefficient of each surface (CARLA's calibration)."""
-
-    dry: float = 0.8
-    wet: float = 0.4
-    snow: float = 0.2
-
-    def __post_init__(self) -> None:
-        for name in ("dry", "wet", "snow"):
-            require_in_range(name, getattr(self, name), 0.0, 1.5, low_inclusive=False)
-
-    def of(self, surface: RoadSurface) -> float:
-        """The friction coefficient of a surface."""
-        return float(getattr(self, surface.value))
-
-
-@dataclass(frozen=True, slots=True)
-class RoadConfig:
-    """The world's road: the friction its surfaces really have.
-
-    Attributes:
-        friction: true friction per surface (independent of the perception mapping Phi).
-    """
-
-    friction: SurfaceFriction = field(default_factory=SurfaceFriction)
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,7 +59,9 @@ class SurfaceProfile:
         index = max(0, bisect.bisect_right(self.starts_m, s_m) - 1)
         return self.surfaces[index]
 
-    def least_grip_over(self, start_m: float, end_m: float, table: SurfaceFriction) -> RoadSurface:
+    def least_grip_over(
+        self, start_m: float, end_m: float, table: SurfaceFrictionConfig
+    ) -> RoadSurface:
         """The surface label of least friction by ``table`` anywhere on ``[start_m, end_m]``
         (what is in view: an override such as black ice does not show)."""
         if end_m < start_m:
@@ -95,7 +70,7 @@ class SurfaceProfile:
         last = max(0, bisect.bisect_right(self.starts_m, end_m) - 1)
         return min(self.surfaces[first : last + 1], key=table.of)
 
-    def friction(self, table: SurfaceFriction) -> FrictionProfile:
+    def friction(self, table: SurfaceFrictionConfig) -> FrictionProfile:
         """The true friction along the road: the world's table, or a stretch's override."""
         overrides = self.frictions or (None,) * len(self.surfaces)
         values = tuple(

@@ -30,10 +30,10 @@ from vlm_case.context.backends.base import (
     ContextRequest,
     check_image,
 )
+from vlm_case.context.backends.config import OpenAIServerConfig, StructuredOutput
 from vlm_case.context.labels import FIELD_TYPES
 from vlm_case.context.parser import ContextParseError, parse_context
 from vlm_case.context.prompt import CONTEXT_PROMPT
-from vlm_case.context.settings import OpenAIServerConfig, StructuredOutput
 
 
 def context_json_schema() -> dict[str, Any]:

@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 
 from vlm_case.context.backends.base import BackendAnswer, ContextRequest
-from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext, Weather
-from vlm_case.context.settings import (
+from vlm_case.context.backends.config import (
     SURROGATE_ACCURACY_FIELDS,
     SurrogateConfig,
     SurrogateErrorMode,
 )
+from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext, Weather
 
 DIRECTED_ERRORS: dict[SurrogateErrorMode, tuple[str, object]] = {
     SurrogateErrorMode.SNOW_AS_DRY: ("road_surface", RoadSurface.DRY),

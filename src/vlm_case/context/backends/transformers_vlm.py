@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from vlm_case.context.backends.base import BackendAnswer, ContextRequest, check_image
+from vlm_case.context.backends.config import Decoding, TransformersConfig
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.context.parser import ContextParseError, parse_context
 from vlm_case.context.prompt import CONTEXT_PROMPT
-from vlm_case.context.settings import Decoding, TransformersConfig
 
 
 class TransformersBackend:

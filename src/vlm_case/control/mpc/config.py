@@ -9,7 +9,7 @@ import enum
 from dataclasses import dataclass, field, replace
 
 from vlm_case.codegen import CompileMode
-from vlm_case.envelope.params import EnvelopeConfig, SmoothingWidths
+from vlm_case.envelope.config import EnvelopeConfig, SmoothingConfig
 from vlm_case.validation import (
     ConfigError,
     require_in_range,
@@ -27,7 +27,7 @@ class SolverKind(enum.StrEnum):
 
 
 @dataclass(frozen=True, slots=True)
-class MpcWeights:
+class MpcWeightsConfig:
     """Cost weights (SPEC §4a: lane keeping 20, strong cornering penalty, terminal weight 1)."""
 
     lateral_offset: float = 20.0
@@ -144,10 +144,10 @@ class MpcConfig:
     braking_floor_mps2: float = 0.5
     compile_mode: CompileMode = CompileMode.AUTO
     anticipation: bool = True
-    smoothing: SmoothingWidths = field(
-        default_factory=lambda: SmoothingWidths(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
+    smoothing: SmoothingConfig = field(
+        default_factory=lambda: SmoothingConfig(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )
-    weights: MpcWeights = field(default_factory=MpcWeights)
+    weights: MpcWeightsConfig = field(default_factory=MpcWeightsConfig)
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 2:

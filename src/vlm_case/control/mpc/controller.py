@@ -25,7 +25,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation, lane_state
 from vlm_case.control.mpc.attempt import AttemptKind, SolveAttempt, error_attempt
 from vlm_case.control.mpc.config import MpcConfig, SolverKind, VariantFlags
@@ -38,8 +37,9 @@ from vlm_case.envelope.anticipation import (
     curve_speed_profile_mps,
     speed_limit_at_mps,
 )
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import DEFAULT_LANE_WIDTH_M, Action, evaluate_envelope
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.envelope.safety_filter import filter_action
 
 FEASIBILITY_TOL = 1e-2

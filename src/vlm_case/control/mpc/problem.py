@@ -32,13 +32,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from vlm_case.casadi_ops import CASADI
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.layout import CONTROL, NU, NX, SCALARS, STATE, ParameterLayout
 from vlm_case.control.mpc.solvers import make_solver, solver_options
-from vlm_case.envelope.casadi_twin import CASADI
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import envelope_terms
 from vlm_case.envelope.longitudinal import observability_margin_m
-from vlm_case.envelope.params import EnvelopeConfig
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from vlm_case.control.mpc.config import VARIANTS, MpcConfig
 from vlm_case.control.mpc.controller import MpcController
-from vlm_case.envelope.params import EnvelopeConfig
+from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.validation import InvalidInputError
 
 __all__ = ["VARIANTS", "make_mpc"]

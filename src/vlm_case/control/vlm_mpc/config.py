@@ -5,12 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vlm_case.context.labels import TimeOfDay, Weather
-from vlm_case.control.pure_pursuit import PurePursuitParameters
+from vlm_case.control.pure_pursuit.config import PurePursuitConfig
 from vlm_case.validation import require_non_negative, require_positive
 
 
 @dataclass(frozen=True, slots=True)
-class VlmMpcChoice:
+class VlmMpcChoiceConfig:
     """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
 
     speed_weight: float = 1.0
@@ -27,17 +27,17 @@ class VlmMpcChoice:
 
 
 @dataclass(frozen=True, slots=True)
-class VlmMpcTable:
+class VlmMpcTableConfig:
     """Context -> choice: clear days keep the defaults; rain, fog and night lengthen the
     headway a little. No entry looks at the road surface: VLM-MPC has no friction model."""
 
-    clear_day: VlmMpcChoice = field(default_factory=VlmMpcChoice)
-    adverse_weather: VlmMpcChoice = field(
-        default_factory=lambda: VlmMpcChoice(headway_s=2.8, speed_factor=0.95)
+    clear_day: VlmMpcChoiceConfig = field(default_factory=VlmMpcChoiceConfig)
+    adverse_weather: VlmMpcChoiceConfig = field(
+        default_factory=lambda: VlmMpcChoiceConfig(headway_s=2.8, speed_factor=0.95)
     )
-    night: VlmMpcChoice = field(default_factory=lambda: VlmMpcChoice(headway_s=2.7))
+    night: VlmMpcChoiceConfig = field(default_factory=lambda: VlmMpcChoiceConfig(headway_s=2.7))
 
-    def choose(self, weather: Weather, time_of_day: TimeOfDay) -> VlmMpcChoice:
+    def choose(self, weather: Weather, time_of_day: TimeOfDay) -> VlmMpcChoiceConfig:
         """The choice for a weather and time of day."""
         if weather is not Weather.CLEAR:
             return self.adverse_weather
@@ -72,8 +72,8 @@ class VlmMpcConfig:
     accel_lag_s: float = 0.2
     slack_weight: float = 1e4
     follow_range_m: float = 120.0
-    table: VlmMpcTable = field(default_factory=VlmMpcTable)
-    steering: PurePursuitParameters = field(default_factory=PurePursuitParameters)
+    table: VlmMpcTableConfig = field(default_factory=VlmMpcTableConfig)
+    steering: PurePursuitConfig = field(default_factory=PurePursuitConfig)
 
     def __post_init__(self) -> None:
         for name in ("step_s", "min_headway_s", "accel_max_mps2", "accel_lag_s", "follow_range_m"):

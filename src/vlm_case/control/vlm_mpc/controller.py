@@ -23,10 +23,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
-from vlm_case.control.pure_pursuit import PositionSource, follow_lane_steer_rad
+from vlm_case.control.pure_pursuit.controller import PositionSource, follow_lane_steer_rad
 from vlm_case.control.vlm_mpc.config import VlmMpcConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 USABLE_QP_STATUSES = frozenset({"solved", "solved inaccurate", "maximum iterations reached"})
 """OSQP statuses whose iterate is applied."""

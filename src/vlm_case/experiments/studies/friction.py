@@ -1,7 +1,7 @@
 """When the camera is wrong and the tyres already say so: the friction estimate in the loop.
 
 CASE-MPC with and without the friction estimate from the car's own dynamics
-(:mod:`vlm_case.loop.friction_estimate`), where the context's mu is wrong:
+(:mod:`vlm_case.estimation.friction`), where the context's mu is wrong:
 
 - **snow read as dry**: the paper's snowy scenarios (no lead N3, lead braking C3; both
   towns, three speeds) with the surrogate reading the surface as dry every time (other
@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.backends.config import SurrogateErrorMode
 from vlm_case.context.labels import RoadSurface
-from vlm_case.context.settings import SurrogateErrorMode
 from vlm_case.experiments.aggregate import Stat
 from vlm_case.experiments.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs

@@ -31,12 +31,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.context.backends.config import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
-from vlm_case.context.settings import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.experiments.aggregate import cell_metrics
 from vlm_case.experiments.catalogue import ScenarioSpec, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
-from vlm_case.sim.lead import LeadParameters, LeadProfile
+from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, ScenarioGroup
 
 CONTROLLER = "case-mpc"
@@ -60,7 +60,7 @@ class ScenarioSet:
 def fog_braking_spec(town: str, speed_kph: float) -> ScenarioSpec:
     """The L2 condition (dry, dense fog, day) with the lead braking to a stop."""
     spec = paper_spec(town, "L2", speed_kph)
-    lead = LeadParameters(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=speed_kph / 3.6)
+    lead = LeadSpec(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=speed_kph / 3.6)
     return replace(
         spec,
         scenario_id=f"{town}-L2brake-{round(speed_kph)}",

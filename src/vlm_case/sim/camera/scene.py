@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.sim.lead import LeadParameters
+from vlm_case.sim.lead import LeadSpec
 from vlm_case.sim.route import Route
-from vlm_case.sim.vehicle_params import VehicleParameters
 from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.vehicle.config import VehicleConfig
 
 FloatArray = NDArray[np.float32]
 
@@ -251,8 +251,8 @@ def lead_boxes(route: Route, s_m: float, d_m: float, rgb: tuple[float, float, fl
 def lead_centre_s_m(
     ego_s_m: float,
     gap_m: float,
-    ego_length_m: float = VehicleParameters().length_m,
-    lead_length_m: float = LeadParameters().length_m,
+    ego_length_m: float = VehicleConfig().length_m,
+    lead_length_m: float = LeadSpec().length_m,
 ) -> float:
     """Arc length of the lead's centre for a bumper-to-bumper ``gap_m`` (as the loop counts it)."""
     return ego_s_m + 0.5 * ego_length_m + gap_m + 0.5 * lead_length_m

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from vlm_case.context.mapping import EnvelopeParameters
 from vlm_case.control.base import ControlDiagnostics, ControlOutput, Observation
-from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.control.pure_pursuit.config import PurePursuitConfig
+from vlm_case.envelope.parameters import EnvelopeParameters
 
 
 class PositionSource(Protocol):
@@ -27,47 +26,7 @@ class PositionSource(Protocol):
     def position_at(self, s_m: float) -> tuple[np.typing.NDArray[np.float64], ...]: ...
 
 
-@dataclass(frozen=True, slots=True)
-class PurePursuitParameters:
-    """Gains and limits of the reference controller.
-
-    Attributes:
-        wheelbase_m: L (in the configuration tree, derived from the vehicle).
-        lookahead_time_s, min_lookahead_m: look-ahead distance l_d = max(l_min, t_la v).
-        speed_gain_per_s, speed_integral_gain_per_s2: the PI speed loop.
-        accel_min_mps2, accel_max_mps2, steer_max_rad: command limits.
-        standstill_gap_m, time_gap_s: the desired gap behind a lead, d_0 + t_h v.
-        gap_gain_per_s: how fast the speed target closes a gap error.
-    """
-
-    wheelbase_m: float = 2.875
-    lookahead_time_s: float = 0.8
-    min_lookahead_m: float = 5.0
-    speed_gain_per_s: float = 1.0
-    speed_integral_gain_per_s2: float = 0.1
-    accel_min_mps2: float = -8.0
-    accel_max_mps2: float = 3.0
-    steer_max_rad: float = 0.5
-    standstill_gap_m: float = 5.0
-    time_gap_s: float = 1.5
-    gap_gain_per_s: float = 0.3
-
-    def __post_init__(self) -> None:
-        for name in ("wheelbase_m", "lookahead_time_s", "min_lookahead_m", "steer_max_rad"):
-            require_positive(name, getattr(self, name))
-        for name in (
-            "speed_gain_per_s",
-            "speed_integral_gain_per_s2",
-            "standstill_gap_m",
-            "time_gap_s",
-            "gap_gain_per_s",
-        ):
-            require_non_negative(name, getattr(self, name))
-        require_positive("accel_max_mps2", self.accel_max_mps2)
-        require_positive("-accel_min_mps2", -self.accel_min_mps2)
-
-
-def lookahead_m(speed_mps: float, p: PurePursuitParameters) -> float:
+def lookahead_m(speed_mps: float, p: PurePursuitConfig) -> float:
     """Look-ahead distance l_d = max(l_min, t_la v)."""
     return max(p.min_lookahead_m, p.lookahead_time_s * speed_mps)
 
@@ -78,7 +37,7 @@ def pure_pursuit_steer_rad(
     yaw_rad: float,
     target_x_m: float,
     target_y_m: float,
-    p: PurePursuitParameters,
+    p: PurePursuitConfig,
 ) -> float:
     """Steering angle that puts the rear-axle circle through the target point."""
     dx, dy = target_x_m - x_m, target_y_m - y_m
@@ -91,7 +50,7 @@ def pure_pursuit_steer_rad(
 
 
 def follow_lane_steer_rad(
-    route: PositionSource, observation: Observation, p: PurePursuitParameters
+    route: PositionSource, observation: Observation, p: PurePursuitConfig
 ) -> float:
     """Pure pursuit of the lane centre one look-ahead distance ahead of the ego."""
     target_x, target_y = route.position_at(observation.s_m + lookahead_m(observation.speed_mps, p))
@@ -103,7 +62,7 @@ def follow_lane_steer_rad(
 class SpeedPI:
     """PI speed loop with anti-windup (the integral freezes while the output saturates)."""
 
-    def __init__(self, p: PurePursuitParameters, period_s: float) -> None:
+    def __init__(self, p: PurePursuitConfig, period_s: float) -> None:
         self._p = p
         self._period_s = period_s
         self._integral = 0.0
@@ -133,12 +92,12 @@ class PurePursuitController:
     def __init__(
         self,
         route: PositionSource,
-        parameters: PurePursuitParameters | None = None,
+        parameters: PurePursuitConfig | None = None,
         *,
         period_s: float = 0.05,
     ) -> None:
         self._route = route
-        self._p = parameters if parameters is not None else PurePursuitParameters()
+        self._p = parameters if parameters is not None else PurePursuitConfig()
         self._period_s = period_s
         self._speed = SpeedPI(self._p, period_s)
 

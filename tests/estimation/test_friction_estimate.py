@@ -11,26 +11,21 @@ import pyarrow.parquet as pq
 import pytest
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.settings import FrictionEstimateConfig
+from vlm_case.estimation.config import FrictionEstimateConfig
+from vlm_case.estimation.friction import FrictionEstimate, FrictionEstimator
+from vlm_case.estimation.sensors import TyreReading
+from vlm_case.estimation.tyre_likelihood import MU_GRID, log_likelihood
 from vlm_case.experiments.catalogue import paper_spec
 from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run
 from vlm_case.experiments.studies import friction
-from vlm_case.loop.friction_estimate import (
-    MU_GRID,
-    FrictionEstimate,
-    FrictionEstimator,
-    TyreReading,
-    log_likelihood,
-    normalised_force,
-)
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.sim.plant import Plant
-from vlm_case.sim.tyres import lateral_force_pure, longitudinal_force_pure
-from vlm_case.sim.vehicle import PlantState, initial_state
-from vlm_case.sim.vehicle_params import TyreParameters, VehicleParameters
 from vlm_case.validation import ConfigError
+from vlm_case.vehicle.config import TyreConfig, VehicleConfig
+from vlm_case.vehicle.state import PlantState, initial_state
+from vlm_case.vehicle.tyres import lateral_force_pure, longitudinal_force_pure, normalised_force
 
-TYRE = TyreParameters()
+TYRE = TyreConfig()
 CONFIG = FrictionEstimateConfig(enabled=True)
 
 
@@ -96,11 +91,11 @@ def test_a_wheel_locked_under_braking_is_not_read_sideways() -> None:
 
 
 def _estimator(hold_s: float = 4.0) -> FrictionEstimator:
-    return FrictionEstimator(CONFIG, VehicleParameters(), hold_s, seed=0)
+    return FrictionEstimator(CONFIG, VehicleConfig(), hold_s, seed=0)
 
 
 def _drive(estimator: FrictionEstimator, mu: float, accel_mps2: float, seconds: float) -> None:
-    vehicle = VehicleParameters()
+    vehicle = VehicleConfig()
     plant = Plant(vehicle)
     plant.reset(initial_state(vehicle, x_m=0.0, y_m=0.0, yaw_rad=0.0, speed_mps=20.0))
     previous = plant.state.speed_mps
@@ -143,7 +138,7 @@ def test_evidence_widens_with_distance_but_stays_put() -> None:
     estimator = _estimator()
     _drive(estimator, mu=0.2, accel_mps2=-1.7, seconds=1.5)
     before = estimator.estimate
-    state = initial_state(VehicleParameters(), x_m=0.0, y_m=0.0, yaw_rad=0.0, speed_mps=1.0)
+    state = initial_state(VehicleConfig(), x_m=0.0, y_m=0.0, yaw_rad=0.0, speed_mps=1.0)
     standing = PlantState.from_vector(state)
     for _ in range(40):  # 400 m at a crawl: no readings, only the drift
         estimator.update(standing, 1.0, 0.05, 10.0)

@@ -1,9 +1,11 @@
-"""The context section of the configuration tree: backend, timing, safeguard, backend settings."""
+"""The settings of the context backends that have any: the surrogate, the OpenAI-compatible
+server and the in-process transformers model (``context.surrogate``, ``context.openai`` and
+``context.transformers`` in the configuration tree)."""
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from vlm_case.validation import (
     ConfigError,
@@ -13,102 +15,12 @@ from vlm_case.validation import (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class SafeguardConfig:
-    """How answers become the context in force: tighten at once, relax after confirmation.
-
-    Attributes:
-        enabled: off gives the raw behaviour (every validated answer applies at once).
-        relax_confirmations: answers in a row that must agree on a less conservative reading
-            of a field group (the surface for mu; weather, time of day and illumination for
-            o_f) before it replaces the one in force. 1 relaxes on the first answer.
-        relax_min_confidence: each of those answers' confidence in the group must reach this.
-        confirm_first_answer: whether the first answer of a run must be confirmed too before
-            it relaxes the conservative start. Off by default: the start's conservative
-            context is a placeholder, not a reading, and holding it for a period leaves the
-            lead out of following range in the paper's constant-lead runs (the ego has no
-            speed headroom above a lead at its own target speed). The conservative context a
-            stale one gives way to must always be relaxed from with confirmation.
-    """
-
-    enabled: bool = True
-    relax_confirmations: int = 2
-    relax_min_confidence: float = 0.0
-    confirm_first_answer: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("enabled", "confirm_first_answer"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name}: expected true or false, got {getattr(self, name)!r}")
-        if isinstance(self.relax_confirmations, bool) or self.relax_confirmations < 1:
-            raise ConfigError(f"relax_confirmations: must be >= 1, got {self.relax_confirmations}")
-        require_in_range("relax_min_confidence", self.relax_min_confidence, 0.0, 1.0)
-
-
 class SurrogateErrorMode(enum.StrEnum):
     """Which label a surrogate's wrong reading takes."""
 
     UNIFORM = "uniform"  # one of the field's other labels, at random
     SNOW_AS_DRY = "snow_as_dry"  # a wrong surface is dry (snow or wet read as dry)
     FOG_AS_CLEAR = "fog_as_clear"  # a wrong weather is clear (fog or rain read as clear)
-
-
-@dataclass(frozen=True, slots=True)
-class FrictionEstimateConfig:
-    """The friction estimate from the car's dynamics (:mod:`vlm_case.loop.friction_estimate`).
-
-    Off by default (the paper's system has none). On, the tyres overrule the context's mu
-    where they contradict it: less grip at once, more grip once it has held for the
-    safeguard's confirmation time (``relax_confirmations x period_s``; at once with the
-    safeguard off).
-
-    Attributes:
-        enabled: whether the estimate clips the context's mu.
-        confidence: the posterior's two-sided interval that gives the bounds.
-        model_error: std of the nominal tyre model's error, in force per unit load.
-        min_force: a channel (an axle's longitudinal or lateral force per unit load) below
-            this is not read unless its slip is twice what the force would take on the
-            initial slope and four times its noise (a sliding tyre): far from its peak a
-            tyre's slope does not depend on mu.
-        error_correlation_s: how long the model's and the sensors' errors stay alike;
-            the readings within it count as one (each weighs period / this).
-        drift_per_sqrt_m: how fast grip may change along the road: the std of mu's random
-            walk per square-root metre driven (0.01: 0.1 after 100 m).
-        min_speed_mps: below this no reading is taken (slips are ill-defined at a crawl).
-        speed_noise_mps, wheel_speed_noise_radps, yaw_rate_noise_radps, side_slip_noise_rad,
-            imu_noise_mps2: the sensors' noise stds (the side slip: an ESC observer's).
-    """
-
-    enabled: bool = False
-    confidence: float = 0.95
-    model_error: float = 0.01
-    min_force: float = 0.1
-    error_correlation_s: float = 0.5
-    drift_per_sqrt_m: float = 0.01
-    min_speed_mps: float = 5.0
-    speed_noise_mps: float = 0.02
-    wheel_speed_noise_radps: float = 0.02
-    yaw_rate_noise_radps: float = 0.002
-    side_slip_noise_rad: float = 0.005
-    imu_noise_mps2: float = 0.05
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"enabled: expected true or false, got {self.enabled!r}")
-        require_in_range("confidence", self.confidence, 0.5, 1.0, high_inclusive=False)
-        require_positive("model_error", self.model_error)
-        require_in_range("min_force", self.min_force, 0.0, 1.0)
-        require_positive("error_correlation_s", self.error_correlation_s)
-        require_positive("drift_per_sqrt_m", self.drift_per_sqrt_m)
-        require_positive("min_speed_mps", self.min_speed_mps)
-        for name in (
-            "speed_noise_mps",
-            "wheel_speed_noise_radps",
-            "yaw_rate_noise_radps",
-            "side_slip_noise_rad",
-            "imu_noise_mps2",
-        ):
-            require_non_negative(name, getattr(self, name))
 
 
 @dataclass(frozen=True, slots=True)
@@ -301,67 +213,3 @@ class TransformersConfig:
                 f"local_files_only: expected true or false, got {self.local_files_only!r}"
             )
         require_non_negative("latency_s", self.latency_s)
-
-
-@dataclass(frozen=True, slots=True)
-class ContextConfig:
-    """Where the context comes from, and how it reaches the controller (SPEC §7).
-
-    Attributes:
-        backend: ``classifier`` (the default: the embedded model reads the front camera),
-            ``oracle`` (the simulator's truth under the car, no camera), ``surrogate`` (a
-            VLM's measured errors and latency, no camera), ``openai`` (a VLM behind an
-            OpenAI-compatible server), ``transformers`` (a Qwen3-VL checkpoint in process).
-        period_s: a frame is captured and submitted this often (the paper's VLM: 2 s).
-        realtime: run the runner on the wall clock (the loop paced in real time), as on a
-            vehicle; otherwise the backend's latency is charged on the simulator clock and
-            a run is deterministic for its seed.
-        staleness_limit_s: a context older than this (from its capture) gives way to the
-            most conservative context.
-        answer_timeout_s: an answer counts as never given (and a fresh worker takes the
-            next frame) when, on the simulator clock, the loop has waited this long (wall
-            time) for it once due, or, in real time, this long after its capture.
-        oracle_lookahead_m: the truth a request carries (which the oracle answers and the
-            surrogate misreads) has the least-grip surface within this distance ahead of
-            the car; 0, the default, is the surface under it. A stand-in for a camera
-            reader that reports snow as soon as it is in view.
-        oracle_latency_s, classifier_latency_s: the latency those backends are charged on
-            the simulator clock (the classifier's measured inference time is about 5 ms).
-        safeguard: the safeguard on the answers.
-        friction_estimate: the friction estimate from the vehicle's dynamics (off unless
-            enabled) that clips the context's mu.
-        surrogate: the surrogate's accuracies and latency.
-        classifier_weights: a classifier weights file; None for the one shipped.
-        openai: the ``openai`` backend's server and request settings.
-        transformers: the ``transformers`` backend's checkpoint, adapter and decoding.
-    """
-
-    backend: str = "classifier"
-    period_s: float = 2.0
-    realtime: bool = False
-    staleness_limit_s: float = 6.0
-    answer_timeout_s: float = 30.0
-    oracle_latency_s: float = 0.0
-    oracle_lookahead_m: float = 0.0
-    classifier_latency_s: float = 0.02
-    safeguard: SafeguardConfig = field(default_factory=SafeguardConfig)
-    friction_estimate: FrictionEstimateConfig = field(default_factory=FrictionEstimateConfig)
-    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
-    classifier_weights: str | None = None
-    openai: OpenAIServerConfig = field(default_factory=OpenAIServerConfig)
-    transformers: TransformersConfig = field(default_factory=TransformersConfig)
-
-    def __post_init__(self) -> None:
-        from vlm_case.context.backends import BACKENDS  # the registry imports this module
-
-        if self.backend not in BACKENDS:
-            known = ", ".join(sorted(BACKENDS))
-            raise ConfigError(f"backend: unknown context backend {self.backend!r}; known: {known}")
-        require_positive("period_s", self.period_s)
-        require_positive("staleness_limit_s", self.staleness_limit_s)
-        require_positive("answer_timeout_s", self.answer_timeout_s)
-        require_non_negative("oracle_latency_s", self.oracle_latency_s)
-        require_in_range("oracle_lookahead_m", self.oracle_lookahead_m, 0.0, 1000.0)
-        require_non_negative("classifier_latency_s", self.classifier_latency_s)
-        if not isinstance(self.realtime, bool):
-            raise ConfigError(f"realtime: expected true or false, got {self.realtime!r}")

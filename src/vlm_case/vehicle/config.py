@@ -1,4 +1,9 @@
-"""Parameters of the ego plant: the vehicle and its tyres (no CasADi needed to read them)."""
+"""The ``vehicle`` section of the configuration tree: the ego car and its tyres.
+
+The one definition of the vehicle: the plant integrates it, the friction estimate inverts its
+tyre, and the root tree derives the envelope's and the controllers' geometry and lags from it.
+Reading it needs no CasADi.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +19,7 @@ from vlm_case.validation import (
 
 
 @dataclass(frozen=True, slots=True)
-class TyreParameters:
+class TyreConfig:
     """Magic-formula coefficients (CommonRoad's ADAMS set; peak factors set by mu at run time)."""
 
     p_cx1: float = 1.6411
@@ -43,7 +48,7 @@ class TyreParameters:
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleParameters:
+class VehicleConfig:
     """A mid-size sedan close to the paper's: the one definition of the ego vehicle.
 
     Where the values come from: the geometry (wheelbase 2.875 m, 4.7 x 1.9 m) is the
@@ -91,7 +96,7 @@ class VehicleParameters:
     slip_speed_floor_mps: float = 3.0
     kinematic_blend_speed_mps: float = 0.2
     kinematic_blend_width_mps: float = 0.05
-    tyre: TyreParameters = field(default_factory=TyreParameters)
+    tyre: TyreConfig = field(default_factory=TyreConfig)
 
     def __post_init__(self) -> None:
         for name in (

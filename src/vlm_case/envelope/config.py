@@ -1,10 +1,12 @@
-"""Parameters of the context-adaptive safety envelope (SPEC §3), with their defaults."""
+"""The ``envelope`` section of the configuration tree: the physical and RSS parameters of
+U_safe, with their defaults (see docs/design.md, "The longitudinal distance" and on)."""
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
 
+from vlm_case.constants import GRAVITY_MPS2
 from vlm_case.validation import (
     ConfigError,
     require_in_range,
@@ -14,7 +16,7 @@ from vlm_case.validation import (
 
 
 @dataclass(frozen=True, slots=True)
-class SmoothingWidths:
+class SmoothingConfig:
     """Widths of the smooth approximations of max, min and |.| (0 = exact, the default).
 
     A gradient-based solver (the MPC) wants smooth expressions; a monitor wants exact ones.
@@ -91,12 +93,12 @@ class EnvelopeConfig:
     wheelbase_m: float = 2.875
     vehicle_length_m: float = 4.7
     vehicle_width_m: float = 1.9
-    gravity_mps2: float = 9.81
+    gravity_mps2: float = GRAVITY_MPS2
     braking_floor_mps2: float = 0.1
     lateral_response_floor_mps2: float = 0.1
     anticipation_braking_share: float = 0.8
     limit_braking_to_lead: bool = True
-    smoothing: SmoothingWidths = field(default_factory=SmoothingWidths)
+    smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
 
     def __post_init__(self) -> None:
         require_non_negative("response_time_lon_s", self.response_time_lon_s)
@@ -126,8 +128,8 @@ class EnvelopeConfig:
             raise ConfigError(
                 f"limit_braking_to_lead: expected true or false, got {self.limit_braking_to_lead!r}"
             )
-        if not isinstance(self.smoothing, SmoothingWidths):
-            raise ConfigError(f"smoothing: expected SmoothingWidths, got {self.smoothing!r}")
+        if not isinstance(self.smoothing, SmoothingConfig):
+            raise ConfigError(f"smoothing: expected SmoothingConfig, got {self.smoothing!r}")
         if self.braking_floor_mps2 > min(self.max_brake_mps2, self.lead_max_brake_mps2):
             raise ConfigError(
                 f"braking_floor_mps2: {self.braking_floor_mps2} exceeds the braking limits"
@@ -135,4 +137,4 @@ class EnvelopeConfig:
 
     def exact(self) -> EnvelopeConfig:
         """The same envelope with every smoothing width set to zero."""
-        return dataclasses.replace(self, smoothing=SmoothingWidths())
+        return dataclasses.replace(self, smoothing=SmoothingConfig())

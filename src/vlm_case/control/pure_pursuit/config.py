@@ -1,0 +1,48 @@
+"""The reference pure-pursuit controller's gains and limits (``controller.pure_pursuit``, and
+VLM-MPC's lateral tracker ``controller.vlm_mpc.steering``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vlm_case.validation import require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class PurePursuitConfig:
+    """Gains and limits of the reference controller.
+
+    Attributes:
+        wheelbase_m: L (in the configuration tree, derived from the vehicle).
+        lookahead_time_s, min_lookahead_m: look-ahead distance l_d = max(l_min, t_la v).
+        speed_gain_per_s, speed_integral_gain_per_s2: the PI speed loop.
+        accel_min_mps2, accel_max_mps2, steer_max_rad: command limits.
+        standstill_gap_m, time_gap_s: the desired gap behind a lead, d_0 + t_h v.
+        gap_gain_per_s: how fast the speed target closes a gap error.
+    """
+
+    wheelbase_m: float = 2.875
+    lookahead_time_s: float = 0.8
+    min_lookahead_m: float = 5.0
+    speed_gain_per_s: float = 1.0
+    speed_integral_gain_per_s2: float = 0.1
+    accel_min_mps2: float = -8.0
+    accel_max_mps2: float = 3.0
+    steer_max_rad: float = 0.5
+    standstill_gap_m: float = 5.0
+    time_gap_s: float = 1.5
+    gap_gain_per_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase_m", "lookahead_time_s", "min_lookahead_m", "steer_max_rad"):
+            require_positive(name, getattr(self, name))
+        for name in (
+            "speed_gain_per_s",
+            "speed_integral_gain_per_s2",
+            "standstill_gap_m",
+            "time_gap_s",
+            "gap_gain_per_s",
+        ):
+            require_non_negative(name, getattr(self, name))
+        require_positive("accel_max_mps2", self.accel_max_mps2)
+        require_positive("-accel_min_mps2", -self.accel_min_mps2)

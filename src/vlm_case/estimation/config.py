@@ -1,0 +1,75 @@
+"""The friction estimate's settings (the ``context.friction_estimate`` section of the tree).
+
+The section sits under ``context`` in the configuration tree because the estimate is a second
+source of the mu the context pipeline hands the controller; its class lives here, beside the
+estimator that reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vlm_case.validation import (
+    ConfigError,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class FrictionEstimateConfig:
+    """The friction estimate from the car's dynamics (:mod:`vlm_case.estimation.friction`).
+
+    Off by default (the paper's system has none). On, the tyres overrule the context's mu
+    where they contradict it: less grip at once, more grip once it has held for the
+    safeguard's confirmation time (``relax_confirmations x period_s``; at once with the
+    safeguard off).
+
+    Attributes:
+        enabled: whether the estimate clips the context's mu.
+        confidence: the posterior's two-sided interval that gives the bounds.
+        model_error: std of the nominal tyre model's error, in force per unit load.
+        min_force: a channel (an axle's longitudinal or lateral force per unit load) below
+            this is not read unless its slip is twice what the force would take on the
+            initial slope and four times its noise (a sliding tyre): far from its peak a
+            tyre's slope does not depend on mu.
+        error_correlation_s: how long the model's and the sensors' errors stay alike;
+            the readings within it count as one (each weighs period / this).
+        drift_per_sqrt_m: how fast grip may change along the road: the std of mu's random
+            walk per square-root metre driven (0.01: 0.1 after 100 m).
+        min_speed_mps: below this no reading is taken (slips are ill-defined at a crawl).
+        speed_noise_mps, wheel_speed_noise_radps, yaw_rate_noise_radps, side_slip_noise_rad,
+            imu_noise_mps2: the sensors' noise stds (the side slip: an ESC observer's).
+    """
+
+    enabled: bool = False
+    confidence: float = 0.95
+    model_error: float = 0.01
+    min_force: float = 0.1
+    error_correlation_s: float = 0.5
+    drift_per_sqrt_m: float = 0.01
+    min_speed_mps: float = 5.0
+    speed_noise_mps: float = 0.02
+    wheel_speed_noise_radps: float = 0.02
+    yaw_rate_noise_radps: float = 0.002
+    side_slip_noise_rad: float = 0.005
+    imu_noise_mps2: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"enabled: expected true or false, got {self.enabled!r}")
+        require_in_range("confidence", self.confidence, 0.5, 1.0, high_inclusive=False)
+        require_positive("model_error", self.model_error)
+        require_in_range("min_force", self.min_force, 0.0, 1.0)
+        require_positive("error_correlation_s", self.error_correlation_s)
+        require_positive("drift_per_sqrt_m", self.drift_per_sqrt_m)
+        require_positive("min_speed_mps", self.min_speed_mps)
+        for name in (
+            "speed_noise_mps",
+            "wheel_speed_noise_radps",
+            "yaw_rate_noise_radps",
+            "side_slip_noise_rad",
+            "imu_noise_mps2",
+        ):
+            require_non_negative(name, getattr(self, name))

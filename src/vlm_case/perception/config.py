@@ -1,0 +1,106 @@
+"""Settings of the perception commands: training the embedded classifier
+(``vlm-case classifier train``) and fine-tuning the VLM reader (``vlm-case vlm finetune``).
+
+Neither is a section of a run's configuration tree: they describe a training run, which saves
+them beside the weights it writes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vlm_case.context.backends.config import TransformersConfig
+from vlm_case.validation import ConfigError, require_non_negative, require_positive
+
+
+@dataclass(frozen=True, slots=True)
+class ClassifierTrainingConfig:
+    """How the classifier is trained.
+
+    Attributes:
+        epochs: passes over the training split.
+        batch_size: frames per step.
+        learning_rate: AdamW's peak rate (cosine decay to 0 over the epochs).
+        weight_decay: AdamW's weight decay.
+        seed: seeds the initial weights, the order and the mirroring.
+        threads: PyTorch threads (0: PyTorch's default).
+    """
+
+    epochs: int = 30
+    batch_size: int = 64
+    learning_rate: float = 3e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
+        for name in ("seed", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"{name}: expected an integer >= 0, got {value!r}")
+        require_positive("learning_rate", self.learning_rate)
+        require_non_negative("weight_decay", self.weight_decay)
+
+
+@dataclass(frozen=True, slots=True)
+class FinetuneConfig:
+    """How the adapter is trained (defaults: the paper's recipe).
+
+    Attributes:
+        steps: optimizer steps.
+        learning_rate: AdamW's peak rate, reached after the warm-up, then a cosine decay to
+            zero (:func:`learning_rate_at`).
+        warmup_steps: linear warm-up from 0.
+        grad_accumulation: frames per optimizer step (one frame per forward pass).
+        rank, alpha, dropout: the LoRA update's rank, scaling and dropout.
+        last_layers: how many of the language model's last decoder layers are adapted.
+        eval_every: steps between validations (and checkpoints).
+        val_frames: validate on the first this many validation frames (None: all).
+        max_pixels: frames are scaled to at most this many pixels.
+        quantize_4bit: QLoRA: the base weights in 4-bit NF4 (needs a CUDA GPU and
+            bitsandbytes); the vision tower and the output head stay unquantised.
+        gradient_checkpointing: recompute activations in the backward pass (less memory).
+        dtype: the base weights' type (``auto``: bfloat16 on a GPU that has it).
+        device: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``.
+        seed: seeds the adapter's initial weights, the frame order and the dropout.
+    """
+
+    steps: int = 2000
+    learning_rate: float = 1e-4
+    warmup_steps: int = 50
+    grad_accumulation: int = 8
+    rank: int = 16
+    alpha: float = 32.0
+    dropout: float = 0.05
+    last_layers: int = 12
+    eval_every: int = 250
+    val_frames: int | None = None
+    max_pixels: int = 1280 * 720
+    quantize_4bit: bool = False
+    gradient_checkpointing: bool = False
+    dtype: str = "auto"
+    device: str = "auto"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "grad_accumulation", "rank", "last_layers", "eval_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ConfigError(f"learning_rate: expected > 0, got {self.learning_rate}")
+        if not (math.isfinite(self.alpha) and self.alpha > 0):
+            raise ConfigError(f"alpha: expected > 0, got {self.alpha}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"dropout: expected 0 <= dropout < 1, got {self.dropout}")
+        if self.val_frames is not None and self.val_frames < 1:
+            raise ConfigError(f"val_frames: expected >= 1 or none, got {self.val_frames}")
+        # The device, dtype and pixel limit are checked as the backend checks them.
+        TransformersConfig(device=self.device, dtype=self.dtype, max_pixels=self.max_pixels)
