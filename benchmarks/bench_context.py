@@ -29,7 +29,7 @@ import numpy as np
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends import BackendAnswer, ContextRequest
 from vlm_case.context.backends.classifier import ClassifierBackend
-from vlm_case.loop.compose import compose_run
+from vlm_case.episode.compose import compose_run
 from vlm_case.sim.scenario import make_scenario
 
 
@@ -75,7 +75,7 @@ def step_latencies(backend: object | None, seconds: float) -> np.ndarray:
             observation, theta = loop.observe()
             loop.apply(controller.act(observation, theta))
             latencies.append(time.perf_counter() - start)
-            next_step += loop.config.loop.control_period_s
+            next_step += config.loop.control_period_s
             time.sleep(max(0.0, next_step - time.monotonic()))
     finally:
         loop.close()

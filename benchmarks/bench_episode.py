@@ -10,7 +10,7 @@ import platform
 import time
 
 from vlm_case.control.pure_pursuit.controller import PurePursuitController
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import run_episode
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 

@@ -19,9 +19,9 @@ from dataclasses import replace
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.episode.compose import compose_run
 from vlm_case.estimation.config import FrictionEstimateConfig
 from vlm_case.estimation.friction import FrictionEstimator
-from vlm_case.loop.compose import compose_run
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.vehicle.config import VehicleConfig

@@ -15,7 +15,7 @@ from dataclasses import replace
 from vlm_case.context.backends import ContextRequest
 from vlm_case.context.backends.classifier import FRAME_SIZE, ClassifierBackend
 from vlm_case.context.labels import RoadSurface
-from vlm_case.loop.camera_feed import CameraFeed
+from vlm_case.sim.camera.feed import CameraFeed
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 from vlm_case.sim.surfaces import SurfaceProfile

@@ -4,7 +4,7 @@ Run: ``python scripts/lead_braking_group.py [--seeds 0 1 2] [--workers 2] [--out
 (``--lead-efficiency`` and ``--lead-brake-mps2`` vary the lead for sensitivity studies;
 ``--context`` picks the context backend, the oracle unless told).
 
-Every run is composed with :func:`vlm_case.loop.compose.compose_run` from the default
+Every run is composed with :func:`vlm_case.episode.compose.compose_run` from the default
 configuration, exactly as ``vlm-case run`` composes it; the script prints the paper's Table
 3 and Table 5 columns per condition and controller, beside the published values, and the
 outcome breakdown (SPEC's outcome, and the paper's count). It is a stopgap until
@@ -27,7 +27,7 @@ import numpy as np
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.registry import BACKENDS
-from vlm_case.loop.compose import compose_run
+from vlm_case.episode.compose import compose_run
 from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, make_scenario
 
 CONTROLLERS = (

@@ -12,10 +12,11 @@ above; every top-level module and package of ``vlm_case`` must be placed here):
 4. ``control`` and ``sim``: the controllers and the simulated world;
 5. ``loop``: one run stepped a control period at a time;
 6. ``config``: the configuration tree, assembled from every package's ``config`` module;
-7. ``dataset``: the rendered scene-context dataset;
-8. ``experiments`` (with its studies) and ``perception`` (training and evaluating readers);
-9. ``analysis``: plots of stored runs;
-10. ``cli``, then the package's entry points.
+7. ``episode``: one run composed from the tree, driven, stored (and the Gymnasium env);
+8. ``dataset``: the rendered scene-context dataset;
+9. ``experiments`` (with its studies) and ``perception`` (training and evaluating readers);
+10. ``analysis``: plots of stored runs;
+11. ``cli``, then the package's entry points.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ LAYER_ORDER: tuple[tuple[str, ...], ...] = (
     ("control", "sim"),
     ("loop",),
     ("config",),
+    ("episode",),
     ("dataset",),
     ("experiments", "perception"),
     ("analysis",),

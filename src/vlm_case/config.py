@@ -3,7 +3,7 @@
 One frozen dataclass per part of a run: the mapping Phi, the envelope, the vehicle, the road,
 the closed loop, the context pipeline and the controller. A YAML file overrides any subset
 of the defaults; an unknown key, a duplicate key or a bad value anywhere is an error naming
-it. The tree is what a run is composed from (:func:`vlm_case.loop.compose.compose_run`) and
+it. The tree is what a run is composed from (:func:`vlm_case.episode.compose.compose_run`) and
 what it saves as its ``config.yaml``, so reloading that file reproduces the run.
 
 The vehicle is defined once: the envelope's wheelbase, length and width, the MPC's and

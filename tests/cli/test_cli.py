@@ -369,7 +369,7 @@ def test_route_command_rejects_malformed_lanes(capsys: pytest.CaptureFixture[str
 
 
 def _stored(directory: Path) -> tuple[dict[str, Any], dict[str, Any], Any]:
-    from vlm_case.loop.storage import read_run
+    from vlm_case.episode.storage import read_run
 
     run = read_run(directory)
     return run.summary, run.config, run.log
@@ -444,7 +444,7 @@ def test_run_checks_its_output_folder_before_simulating(
     def never(*_: object, **__: object) -> object:
         raise AssertionError("the simulation must not start")
 
-    monkeypatch.setattr("vlm_case.loop.compose.compose_run", never)
+    monkeypatch.setattr("vlm_case.episode.compose.compose_run", never)
     code, _, err = _run(
         capsys,
         [

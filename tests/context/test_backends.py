@@ -15,7 +15,7 @@ from vlm_case.context.backends.registry import make_backend
 from vlm_case.context.conditions import CONDITIONS, get_condition
 from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext
-from vlm_case.loop.camera_feed import CameraFeed
+from vlm_case.sim.camera.feed import CameraFeed
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario

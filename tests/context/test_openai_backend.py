@@ -228,7 +228,7 @@ def test_the_backend_is_known_to_the_configuration() -> None:
 def test_a_run_drives_on_the_servers_answers(server: _Server, renderer: object) -> None:
     """``--context openai`` in the loop: the camera's frames go to the server, its answers
     pass the runner and the safeguard, and the run drives on them."""
-    from vlm_case.loop.compose import run_episode
+    from vlm_case.episode.compose import run_episode
     from vlm_case.sim.scenario import make_scenario
 
     del renderer  # only to skip where no OpenGL context can be made

@@ -226,7 +226,7 @@ def test_bad_settings_are_named(changes: dict[str, object], named: str) -> None:
 def test_a_run_drives_on_the_vlms_answers(tiny_vlm: Path, renderer: object) -> None:
     """``--context transformers`` in the loop: frames from the camera, answers through the
     runner and the safeguard."""
-    from vlm_case.loop.compose import run_episode
+    from vlm_case.episode.compose import run_episode
     from vlm_case.sim.scenario import make_scenario
 
     del renderer  # only to skip where no OpenGL context can be made

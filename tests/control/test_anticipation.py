@@ -18,7 +18,7 @@ from vlm_case.control.config import ControllerConfig
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.envelope.anticipation import curve_speed_profile_mps, speed_limit_at_mps
 from vlm_case.envelope.config import EnvelopeConfig
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import run_episode
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.route import Route, route_from_samples
 from vlm_case.sim.scenario import make_scenario

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 from vlm_case.control.filtered import SafetyFilteredController
 from vlm_case.control.pure_pursuit.controller import PurePursuitController
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import run_episode
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.lead import LeadBrakeModel
 from vlm_case.sim.route import load_route

@@ -18,10 +18,10 @@ from vlm_case.context.config import ContextConfig
 from vlm_case.control.config import ControllerConfig
 from vlm_case.control.mpc.variants import make_mpc
 from vlm_case.envelope import Action, EnvelopeConfig, LaneState, evaluate_envelope
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import run_episode
+from vlm_case.episode.result import EpisodeResult
 from vlm_case.loop.config import LoopConfig
 from vlm_case.loop.outcome import Outcome
-from vlm_case.loop.result import EpisodeResult
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 

@@ -9,7 +9,7 @@ import pytest
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.config import ContextConfig
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import run_episode
 from vlm_case.sim.scenario import make_scenario
 
 
@@ -48,7 +48,7 @@ def test_the_camera_shows_a_surface_change_before_the_wheels_reach_it(renderer: 
     from vlm_case.context.backends import ContextRequest
     from vlm_case.context.backends.classifier import FRAME_SIZE, ClassifierBackend
     from vlm_case.context.labels import RoadSurface
-    from vlm_case.loop.camera_feed import CameraFeed
+    from vlm_case.sim.camera.feed import CameraFeed
     from vlm_case.sim.route import load_route
     from vlm_case.sim.surfaces import SurfaceProfile
 

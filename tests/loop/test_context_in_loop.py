@@ -19,9 +19,9 @@ from vlm_case.context.in_force import ContextInForce, ContextStatus
 from vlm_case.context.labels import RoadSurface
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.parameters import EnvelopeParameters
-from vlm_case.loop import camera_feed
-from vlm_case.loop.compose import compose_loop, compose_run, run_episode
+from vlm_case.episode.compose import compose_loop, compose_run, run_episode
 from vlm_case.loop.config import LoopConfig
+from vlm_case.sim.camera import feed as camera_feed
 from vlm_case.sim.camera.renderer import RendererUnavailableError
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
@@ -91,7 +91,7 @@ def test_the_physics_is_not_the_perception() -> None:
 
 def test_a_backend_that_needs_no_image_gets_no_camera() -> None:
     loop = compose_loop(_config(), make_scenario("town03", "N1", 40.0), route=TOWN03)
-    assert loop._camera is None
+    assert loop.perception.camera is None
     loop.close()
 
 
@@ -171,4 +171,6 @@ def test_in_real_time_the_loop_is_paced_and_the_context_arrives_on_the_wall_cloc
     assert 0.9 / 0.05 <= first <= 1.7 / 0.05 + 2
     assert set(statuses[:first]) == {ContextStatus.WAITING}
     assert statuses[-1] is ContextStatus.CURRENT
-    assert run.loop.runner._pool._shutdown  # drive() released the worker even on an error
+    assert (
+        run.loop.perception.runner._pool._shutdown
+    )  # drive() released the worker even on an error

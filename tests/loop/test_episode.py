@@ -11,8 +11,7 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.control.pure_pursuit.controller import PurePursuitController
 from vlm_case.envelope.parameters import EnvelopeParameters
-from vlm_case.loop.closed_loop import ClosedLoop
-from vlm_case.loop.compose import run_episode
+from vlm_case.episode.compose import compose_loop, run_episode
 from vlm_case.loop.config import LoopConfig
 from vlm_case.loop.log_schema import LOG_COLUMNS
 from vlm_case.loop.outcome import Outcome
@@ -130,26 +129,26 @@ def test_bad_actions_end_the_run_as_a_controller_fault(
     accel: float, steer: float, message: str
 ) -> None:
     scenario = make_scenario("town04", "N1", 70.0)
-    loop = ClosedLoop(scenario, route=TOWN04)
+    loop = compose_loop(VlmCaseConfig(), scenario, route=TOWN04)
     controller = _BadController(accel, steer, after_steps=10)
     while True:
         observation, theta = loop.observe()
-        before = loop.plant.state_vector
+        before = loop.world.plant.state_vector
         outcome = loop.apply(controller.act(observation, theta))
         if outcome is not None:
             break
     assert outcome is Outcome.CONTROLLER_FAULT
     assert message in loop.reason
-    np.testing.assert_array_equal(loop.plant.state_vector, before)  # never integrated
-    result = loop.result(controller.name)
+    np.testing.assert_array_equal(loop.world.plant.state_vector, before)  # never integrated
+    result = loop.result()
     assert math.isnan(result.log["accel_cmd_mps2"][-1])
     assert len(result.log["time_s"]) == 11
 
 
 def test_a_finished_run_cannot_be_stepped() -> None:
-    loop = ClosedLoop(make_scenario("town03", "N1", 40.0), route=TOWN03)
+    loop = compose_loop(VlmCaseConfig(), make_scenario("town03", "N1", 40.0), route=TOWN03)
     with pytest.raises(RuntimeError, match="not ended"):
-        loop.result("x")
+        loop.result()
     loop.observe()
     loop.apply(ControlOutput(math.nan, 0.0))
     with pytest.raises(RuntimeError, match="has ended"):
@@ -158,7 +157,7 @@ def test_a_finished_run_cannot_be_stepped() -> None:
 
 def test_a_car_that_never_drives_times_out() -> None:
     scenario = make_scenario("town03", "C1", 40.0)
-    loop = ClosedLoop(scenario, route=TOWN03)
+    loop = compose_loop(VlmCaseConfig(), scenario, route=TOWN03)
     while True:
         loop.observe()
         if loop.apply(ControlOutput(0.0, 0.0)) is not None:

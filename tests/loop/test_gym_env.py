@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import vlm_case.loop.gym_env  # noqa: F401  (registers vlm_case/LaneFollow-v0)
+import vlm_case.episode.gym_env  # noqa: F401  (registers vlm_case/LaneFollow-v0)
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.config import MappingConfig
 from vlm_case.context.mapping import friction_coeff, observability

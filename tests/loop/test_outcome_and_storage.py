@@ -15,18 +15,18 @@ import pyarrow.parquet as pq
 import pytest
 
 from vlm_case.config import VlmCaseConfig, load_config
-from vlm_case.loop.compose import run_episode
-from vlm_case.loop.log_schema import COLUMN_KINDS, LOG_COLUMNS, LOG_SCHEMA_VERSION, ColumnKind
-from vlm_case.loop.metrics import time_to_collision_s
-from vlm_case.loop.outcome import Outcome, StepFacts, classify_step, paper_failure
-from vlm_case.loop.result import EpisodeResult
-from vlm_case.loop.storage import (
+from vlm_case.episode.compose import run_episode
+from vlm_case.episode.result import EpisodeResult
+from vlm_case.episode.storage import (
     RunFileError,
     read_run,
     run_directory,
     write_run,
     write_run_files,
 )
+from vlm_case.loop.log_schema import COLUMN_KINDS, LOG_COLUMNS, LOG_SCHEMA_VERSION, ColumnKind
+from vlm_case.loop.metrics import time_to_collision_s
+from vlm_case.loop.outcome import Outcome, StepFacts, classify_step, paper_failure
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario
 
@@ -174,8 +174,8 @@ def test_a_killed_overwrite_leaves_the_old_run(stored: Path) -> None:
     code = (
         "import sys, time\n"
         "from pathlib import Path\n"
-        "from vlm_case.loop.compose import run_episode\n"
-        "from vlm_case.loop.storage import run_directory, write_run_files\n"
+        "from vlm_case.episode.compose import run_episode\n"
+        "from vlm_case.episode.storage import run_directory, write_run_files\n"
         "from vlm_case.sim.scenario import make_scenario\n"
         "result = run_episode(make_scenario('town03', 'N1', 40.0))\n"
         "with run_directory(Path(sys.argv[1]), overwrite=True) as staging:\n"

@@ -9,8 +9,8 @@ import pytest
 from PIL import Image
 
 from vlm_case.envelope.config import EnvelopeConfig
-from vlm_case.loop.compose import run_episode
-from vlm_case.loop.video import envelope_margins, find_ffmpeg, write_video
+from vlm_case.episode.compose import run_episode
+from vlm_case.episode.video import envelope_margins, find_ffmpeg, write_video
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
 from vlm_case.sim.scenario import make_scenario

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from vlm_case.loop.storage import StoredRun
+from vlm_case.episode.storage import StoredRun
 
 
 def plot_run(run: StoredRun, out_path: Path) -> Path:

@@ -123,8 +123,8 @@ def with_choices(config: VlmCaseConfig, args: argparse.Namespace) -> VlmCaseConf
 
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Run one episode and store it (the folder appears whole, or not at all)."""
-    from vlm_case.loop.compose import compose_run  # loads the simulator
-    from vlm_case.loop.storage import run_directory, write_run_files
+    from vlm_case.episode.compose import compose_run  # loads the simulator
+    from vlm_case.episode.storage import run_directory, write_run_files
 
     resolved = with_choices(config, args)
     scenario = make_scenario(args.town, args.scenario, args.speed_kph, resolved.road)
@@ -135,7 +135,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
         write_run_files(result, staging)
         summary = result.summary()
         if args.video is not None:
-            from vlm_case.loop.video import find_ffmpeg, write_video
+            from vlm_case.episode.video import find_ffmpeg, write_video
 
             if args.video == "auto":
                 name = "video.mp4" if find_ffmpeg() else "video.gif"
@@ -163,7 +163,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw a stored run."""
     from vlm_case.analysis.plot import plot_run  # loads matplotlib
-    from vlm_case.loop.storage import read_run
+    from vlm_case.episode.storage import read_run
 
     del config
     run = read_run(args.directory)

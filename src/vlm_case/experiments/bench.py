@@ -24,7 +24,7 @@ from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.mpc.controller import MpcController
 from vlm_case.control.registry import build_controller
 from vlm_case.envelope.parameters import EnvelopeParameters
-from vlm_case.loop.compose import compose_run
+from vlm_case.episode.compose import compose_run
 from vlm_case.sim.scenario import make_scenario
 
 _NO_ROUTE: Any = None

@@ -5,7 +5,7 @@ configuration (which names the controller, its solver and the context backend) a
 Its :attr:`~RunSpec.key` is a digest of all of it and of :data:`RESULTS_VERSION`, so a store
 keyed by it never confuses two different runs, and a rerun of the same sweep finds the runs
 it already has. :func:`execute_run` composes the run through the one composition
-(:func:`vlm_case.loop.compose.compose_run`), drives it and returns a :class:`RunRecord`
+(:func:`vlm_case.episode.compose.compose_run`), drives it and returns a :class:`RunRecord`
 ready to store; it runs in whichever process an executor picks.
 """
 
@@ -98,7 +98,7 @@ def plan_runs(
     negative = [seed for seed in seeds if seed < 0]
     if negative:
         raise InvalidInputError(f"seeds: must be >= 0, got {negative[0]}")
-    from vlm_case.loop.compose import check_speeds  # loads the simulator
+    from vlm_case.episode.compose import check_speeds  # loads the simulator
 
     for spec in scenarios:
         check_speeds(spec, config)
@@ -187,8 +187,8 @@ def execute_run(spec: RunSpec) -> RunRecord | RunFailure:
 
 
 def _execute(spec: RunSpec) -> RunRecord:
-    from vlm_case.loop.compose import compose_run  # loads the simulator
-    from vlm_case.loop.storage import log_table
+    from vlm_case.episode.compose import compose_run  # loads the simulator
+    from vlm_case.episode.storage import log_table
 
     start = time.perf_counter()
     scenario, route = spec.scenario.build(spec.config.road, _course(spec.scenario.route))

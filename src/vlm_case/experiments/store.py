@@ -296,7 +296,7 @@ class ResultStore:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        from vlm_case.loop.storage import RunFileError, table_log
+        from vlm_case.episode.storage import RunFileError, table_log
 
         row = self._db.execute("SELECT log_sha256 FROM runs WHERE key = ?", [key]).fetchone()
         if row is None:

@@ -30,6 +30,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vlm_case.config import dump_config
+from vlm_case.episode.result import EpisodeResult
 from vlm_case.loop.log_schema import (
     COLUMN_KINDS,
     LOG_COLUMNS,
@@ -38,7 +39,6 @@ from vlm_case.loop.log_schema import (
     RunLog,
 )
 from vlm_case.loop.outcome import Outcome
-from vlm_case.loop.result import EpisodeResult
 from vlm_case.validation import ConfigError, json_safe, load_yaml_text
 
 LOG_FILE = "log.parquet"

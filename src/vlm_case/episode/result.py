@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.log_schema import LOG_SCHEMA_VERSION, RunLog
 from vlm_case.loop.metrics import RunMetrics
 from vlm_case.loop.outcome import Outcome
@@ -22,7 +23,7 @@ class EpisodeResult:
         controller: the controller's name.
         context_backend: the context backend's name.
         seed: the run's seed.
-        outcome: the one outcome label (SPEC §5).
+        outcome: the one outcome label (:class:`vlm_case.loop.outcome.Outcome`).
         paper_outcome: the outcome as the paper counts it (a failure's mode at the point the
             paper ends a failed run; see :mod:`vlm_case.loop.outcome`); equal to
             ``outcome`` for every other run.
@@ -31,7 +32,7 @@ class EpisodeResult:
         route_name: the course driven.
         route_start_s_m: course arc length where the mapped route begins.
         route_end_s_m: course arc length where it ends.
-        log: per-step columns (:data:`vlm_case.loop.log_schema.LOG_SCHEMA`).
+        log: per-step columns (:class:`vlm_case.loop.log_schema.LogRow`).
     """
 
     scenario: Scenario
@@ -47,6 +48,29 @@ class EpisodeResult:
     route_start_s_m: float
     route_end_s_m: float
     log: RunLog = field(repr=False)
+
+    @classmethod
+    def of(
+        cls, loop: ClosedLoop, config: VlmCaseConfig, controller: str, seed: int
+    ) -> EpisodeResult:
+        """The result of a loop whose outcome is decided (raises before)."""
+        ended = loop.result()
+        route = loop.world.route
+        return cls(
+            scenario=loop.world.scenario,
+            config=config,
+            controller=controller,
+            context_backend=loop.perception.backend_name,
+            seed=seed,
+            outcome=ended.outcome,
+            paper_outcome=ended.paper_outcome,
+            reason=ended.reason,
+            metrics=ended.metrics,
+            route_name=route.name,
+            route_start_s_m=route.route_start_s_m,
+            route_end_s_m=route.route_end_s_m,
+            log=ended.log,
+        )
 
     @property
     def solver(self) -> str | None:

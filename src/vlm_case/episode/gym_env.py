@@ -1,6 +1,6 @@
 """A Gymnasium environment around the closed loop, registered as ``vlm_case/LaneFollow-v0``.
 
-    import vlm_case.loop.gym_env  # registers the environment
+    import vlm_case.episode.gym_env  # registers the environment
     env = gymnasium.make("vlm_case/LaneFollow-v0", town="town04", scenario="C3", speed_kph=90)
 
 
@@ -27,8 +27,8 @@ from gymnasium import spaces
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.control.base import ControlOutput
+from vlm_case.episode.compose import compose_loop
 from vlm_case.loop.closed_loop import ClosedLoop
-from vlm_case.loop.compose import compose_loop
 from vlm_case.loop.outcome import Outcome
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import make_scenario
@@ -122,7 +122,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
             observation = self._vector()
             reward = progress - 0.1 * float(observation[0]) ** 2
             return observation, reward, False, False, info
-        result = loop.result("gym-agent")
+        result = loop.result()
         info["metrics"] = result.metrics.to_json()
         info["reason"] = result.reason
         reward = progress
@@ -146,7 +146,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
 def register_envs() -> None:
     """Register the environment with Gymnasium (idempotent; runs on import)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="vlm_case.loop.gym_env:LaneFollowEnv")
+        gym.register(id=ENV_ID, entry_point="vlm_case.episode.gym_env:LaneFollowEnv")
 
 
 register_envs()
