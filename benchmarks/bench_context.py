@@ -30,7 +30,7 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends import BackendAnswer, ContextRequest
 from vlm_case.context.backends.classifier import ClassifierBackend
 from vlm_case.episode.compose import compose_run
-from vlm_case.sim.scenario import make_scenario
+from vlm_case.scenarios.catalogue import paper_scenario
 
 
 class SleepyOracle:
@@ -64,7 +64,7 @@ def step_latencies(backend: object | None, seconds: float) -> np.ndarray:
         context=replace(default.context, backend="oracle", realtime=True),
         controller=replace(default.controller, name="case-mpc"),
     )
-    run = compose_run(config, make_scenario("town03", "N1", 40.0), backend=backend)  # type: ignore[arg-type]
+    run = compose_run(config, paper_scenario("town03", "N1", 40.0), backend=backend)  # type: ignore[arg-type]
     loop, controller = run.loop, run.controller
     controller.reset()
     latencies = []
@@ -109,7 +109,7 @@ def run_wall_s(backend: str, town: str, condition: str, speed_kph: float) -> flo
     times = []
     for _ in range(REPEATS):
         start = time.perf_counter()
-        compose_run(config, make_scenario(town, condition, speed_kph)).drive()
+        compose_run(config, paper_scenario(town, condition, speed_kph)).drive()
         times.append(time.perf_counter() - start)
     return float(np.median(times))
 

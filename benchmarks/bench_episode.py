@@ -11,8 +11,8 @@ import time
 
 from vlm_case.control.pure_pursuit.controller import PurePursuitController
 from vlm_case.episode.compose import run_episode
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 
 CASES = (("town04", "N1", 90.0), ("town04", "L3", 80.0), ("town03", "C2", 50.0))
 
@@ -23,7 +23,7 @@ def main() -> None:
     total_sim, total_wall = 0.0, 0.0
     for town, condition, speed in CASES:
         route = load_route(town)
-        scenario = make_scenario(town, condition, speed)
+        scenario = paper_scenario(town, condition, speed)
         start = time.perf_counter()
         result = run_episode(scenario, PurePursuitController(route), route=route)
         wall = time.perf_counter() - start

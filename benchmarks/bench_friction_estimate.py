@@ -22,8 +22,8 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.episode.compose import compose_run
 from vlm_case.estimation.config import FrictionEstimateConfig
 from vlm_case.estimation.friction import FrictionEstimator
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.plant import Plant
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.vehicle.config import VehicleConfig
 from vlm_case.vehicle.state import initial_state
 
@@ -53,7 +53,7 @@ def run_time_s(enabled: bool) -> float:
     estimate = replace(base.context.friction_estimate, enabled=enabled)
     context = replace(base.context, backend="oracle", friction_estimate=estimate)
     config = replace(base, context=context, controller=replace(base.controller, name="case-mpc"))
-    scenario = make_scenario("town04", "N3", 90.0)
+    scenario = paper_scenario("town04", "N3", 90.0)
     start = time.perf_counter()
     compose_run(config, scenario, seed=0).drive()
     return time.perf_counter() - start

@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
+from vlm_case.scenarios.paper import CONDITIONS
 from vlm_case.sim.camera.appearance import appearance_for
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.camera.scene import TOWN_LAYOUTS
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS
 from vlm_case.sim.route import load_route
 
 REPEATS = 15
@@ -33,7 +33,7 @@ def main() -> None:
     for width, height in ((1280, 720), (320, 180)):
         with Renderer(width, height) as renderer:
             worst = 0.0
-            for condition_id, conditions in SCENARIO_CONDITIONS.items():
+            for condition_id, conditions in ((c.condition_id, c.look) for c in CONDITIONS.values()):
                 times = []
                 for seed in range(REPEATS + 1):
                     appearance = appearance_for(conditions, np.random.default_rng(seed))

@@ -24,11 +24,11 @@ from dataclasses import replace
 from pathlib import Path
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.experiments.catalogue import paper_spec
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
+from vlm_case.scenarios.catalogue import paper_spec
 
 
 def plan(n_runs: int, context: str) -> list[RunSpec]:

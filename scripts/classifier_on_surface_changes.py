@@ -15,9 +15,9 @@ from dataclasses import replace
 from vlm_case.context.backends import ContextRequest
 from vlm_case.context.backends.classifier import FRAME_SIZE, ClassifierBackend
 from vlm_case.context.labels import RoadSurface
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.camera.feed import CameraFeed
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.sim.surfaces import SurfaceProfile
 
 OFFSETS_M = (-100.0, -60.0, -40.0, -25.0, -15.0, -8.0, 0.0, 10.0)
@@ -32,7 +32,7 @@ def main() -> None:
         for share in (0.3, 0.5, 0.7):
             change_s = route.route_start_s_m + share * route.length_m
             profile = SurfaceProfile((0.0, change_s), (RoadSurface.DRY, RoadSurface.SNOW))
-            scenario = replace(make_scenario(town, condition, speed_kph), surfaces=profile)
+            scenario = replace(paper_scenario(town, condition, speed_kph), surfaces=profile)
             for seed in range(20, 26):
                 feed = CameraFeed(scenario, route, FRAME_SIZE, seed)
                 for offset in OFFSETS_M:

@@ -28,7 +28,8 @@ import numpy as np
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.registry import BACKENDS
 from vlm_case.episode.compose import compose_run
-from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, make_scenario
+from vlm_case.scenarios.catalogue import paper_scenario
+from vlm_case.scenarios.paper import TOWN_SPEEDS_KPH
 
 CONTROLLERS = (
     "base-mpc",
@@ -75,7 +76,7 @@ def run_one(task: Task) -> dict[str, Any]:
         controller=replace(default.controller, name=controller),
         context=replace(default.context, backend=backend),
     )
-    scenario = make_scenario(town, condition, speed_kph, config.road)
+    scenario = paper_scenario(town, condition, speed_kph, config.road)
     assert scenario.lead is not None
     lead = replace(scenario.lead, friction_efficiency=efficiency, brake_mps2=brake_mps2)
     scenario = replace(scenario, lead=lead)

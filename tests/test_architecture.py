@@ -10,7 +10,8 @@ above; every top-level module and package of ``vlm_case`` must be placed here):
 3. ``context``: scene labels, the mapping Phi from a context to theta, the backends, the
    asynchronous runner and the safeguard (its settings hold the estimation's section);
 4. ``control`` and ``sim``: the controllers and the simulated world;
-5. ``loop``: one run stepped a control period at a time;
+5. ``loop`` (one run stepped a control period at a time) and ``scenarios`` (the paper's facts,
+   its scenario catalogue and YAML scenarios);
 6. ``config``: the configuration tree, assembled from every package's ``config`` module;
 7. ``episode``: one run composed from the tree, driven, stored (and the Gymnasium env);
 8. ``dataset``: the rendered scene-context dataset;
@@ -36,7 +37,7 @@ LAYER_ORDER: tuple[tuple[str, ...], ...] = (
     ("envelope", "estimation"),
     ("context",),
     ("control", "sim"),
-    ("loop",),
+    ("loop", "scenarios"),
     ("config",),
     ("episode",),
     ("dataset",),

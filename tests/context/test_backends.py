@@ -12,13 +12,13 @@ from vlm_case.context.backends import BackendError, ContextRequest
 from vlm_case.context.backends.classifier import FRAME_SIZE, shipped_weights_path
 from vlm_case.context.backends.config import SurrogateConfig, SurrogateErrorMode
 from vlm_case.context.backends.registry import make_backend
-from vlm_case.context.conditions import CONDITIONS, get_condition
 from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import FIELD_TYPES, RoadSurface, SceneContext
+from vlm_case.scenarios.catalogue import paper_scenario
+from vlm_case.scenarios.paper import CONDITIONS, get_condition
 from vlm_case.sim.camera.feed import CameraFeed
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import ConfigError
 
 TRUTH = get_condition("C2").context  # wet, heavy rain, night, partial light
@@ -139,7 +139,7 @@ def test_the_shipped_model_reads_the_papers_conditions_on_unseen_looks(
     for town in ("town03", "town04"):
         route = load_route(town)
         for condition in CONDITIONS:
-            scenario = make_scenario(town, condition, 40.0 if town == "town03" else 70.0)
+            scenario = paper_scenario(town, condition, 40.0 if town == "town03" else 70.0)
             for seed in (1001, 1002):  # seeds no dataset here was rendered with
                 feed = CameraFeed(scenario, route, FRAME_SIZE, seed)
                 s_m = route.route_start_s_m + 0.85 * route.length_m

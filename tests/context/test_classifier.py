@@ -19,7 +19,7 @@ from vlm_case.context.backends.classifier_net import (
     expected_shapes,
     forward,
 )
-from vlm_case.context.conditions import get_condition
+from vlm_case.scenarios.paper import get_condition
 
 
 def random_weights(seed: int = 0) -> ClassifierWeights:

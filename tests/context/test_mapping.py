@@ -16,9 +16,9 @@ from vlm_case.context import (
     most_conservative_parameters,
     to_parameters,
 )
-from vlm_case.context.conditions import CONDITIONS, get_condition
 from vlm_case.context.config import FrictionTableConfig, WeatherScoresConfig
 from vlm_case.envelope.parameters import EnvelopeParameters
+from vlm_case.scenarios.paper import CONDITIONS, get_condition
 from vlm_case.validation import ConfigError, from_mapping
 
 ALL_CONTEXTS = [

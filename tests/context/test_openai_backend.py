@@ -229,10 +229,10 @@ def test_a_run_drives_on_the_servers_answers(server: _Server, renderer: object) 
     """``--context openai`` in the loop: the camera's frames go to the server, its answers
     pass the runner and the safeguard, and the run drives on them."""
     from vlm_case.episode.compose import run_episode
-    from vlm_case.sim.scenario import make_scenario
+    from vlm_case.scenarios.catalogue import paper_scenario
 
     del renderer  # only to skip where no OpenGL context can be made
-    scenario = make_scenario("town03", "N1", 40.0)
+    scenario = paper_scenario("town03", "N1", 40.0)
     truth = json.dumps(scenario.context.to_json_dict())
     server.reply = lambda _: (200, truth)
     default = VlmCaseConfig()

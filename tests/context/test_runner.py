@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from vlm_case.context.backends import BackendAnswer, ContextRequest
-from vlm_case.context.conditions import get_condition
 from vlm_case.context.config import ContextConfig, MappingConfig
 from vlm_case.context.in_force import ContextStatus
 from vlm_case.context.labels import RoadSurface
 from vlm_case.context.runner import ContextRunner
 from vlm_case.context.safeguard import most_conservative_context
+from vlm_case.scenarios.paper import get_condition
 
 TRUTH = get_condition("N1").context  # dry, clear day
 CONSERVATIVE = most_conservative_context(MappingConfig())

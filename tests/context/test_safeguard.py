@@ -6,11 +6,11 @@ from dataclasses import replace
 
 import pytest
 
-from vlm_case.context.conditions import get_condition
 from vlm_case.context.config import MappingConfig, SafeguardConfig
 from vlm_case.context.labels import RoadSurface, SceneContext, TimeOfDay, Weather
 from vlm_case.context.mapping import to_parameters
 from vlm_case.context.safeguard import Group, Safeguard, most_conservative_context
+from vlm_case.scenarios.paper import get_condition
 
 SNOW = get_condition("C3").context  # snow, clear night, strong light
 DRY = replace(SNOW, road_surface=RoadSurface.DRY)

@@ -227,10 +227,10 @@ def test_a_run_drives_on_the_vlms_answers(tiny_vlm: Path, renderer: object) -> N
     """``--context transformers`` in the loop: frames from the camera, answers through the
     runner and the safeguard."""
     from vlm_case.episode.compose import run_episode
-    from vlm_case.sim.scenario import make_scenario
+    from vlm_case.scenarios.catalogue import paper_scenario
 
     del renderer  # only to skip where no OpenGL context can be made
-    scenario = make_scenario("town03", "N1", 40.0)
+    scenario = paper_scenario("town03", "N1", 40.0)
     default = VlmCaseConfig()
     context = ContextConfig(
         backend="transformers",

@@ -20,8 +20,8 @@ from vlm_case.envelope.anticipation import curve_speed_profile_mps, speed_limit_
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.episode.compose import run_episode
 from vlm_case.loop.outcome import Outcome
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.route import Route, route_from_samples
-from vlm_case.sim.scenario import make_scenario
 
 ENVELOPE = EnvelopeConfig()
 SNOW_BUDGET = 0.85 * 0.2 * 9.81  # f_m mu g
@@ -93,7 +93,7 @@ def test_the_car_slows_before_a_snowy_curve_beyond_its_horizon(
 ) -> None:
     route = straight_then_arc(sign)
     config = VlmCaseConfig(controller=ControllerConfig(name=controller))
-    scenario = make_scenario("town04", "N3", 90.0)  # snow, ego target 90 km/h
+    scenario = paper_scenario("town04", "N3", 90.0)  # snow, ego target 90 km/h
     arc_start = route.route_start_s_m + STRAIGHT_M
     limit_kph = 3.6 * math.sqrt(SNOW_BUDGET * RADIUS_M)  # 64.9 km/h
     for seed in (0, 1, 2):
@@ -110,6 +110,6 @@ def test_without_anticipation_the_mpc_enters_too_fast() -> None:
     route = straight_then_arc(1.0)
     mpc = MpcConfig(anticipation=False)
     config = VlmCaseConfig(controller=ControllerConfig(name="case-mpc", mpc=mpc))
-    result = run_episode(make_scenario("town04", "N3", 90.0), config=config, route=route)
+    result = run_episode(paper_scenario("town04", "N3", 90.0), config=config, route=route)
     entry = int(np.searchsorted(result.log["s_m"], route.route_start_s_m + STRAIGHT_M))
     assert 3.6 * result.log["speed_mps"][entry] > 3.6 * math.sqrt(SNOW_BUDGET * RADIUS_M)

@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from vlm_case.context.conditions import get_condition
 from vlm_case.context.in_force import ContextInForce, ContextStatus
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
@@ -17,6 +16,7 @@ from vlm_case.control.mpc.controller import MpcController
 from vlm_case.control.mpc.layout import NX
 from vlm_case.control.mpc.variants import VARIANTS, make_mpc
 from vlm_case.envelope.parameters import EnvelopeParameters
+from vlm_case.scenarios.paper import get_condition
 
 PREVIEW = np.arange(0.0, 151.0, 5.0)
 CLEAR_DAY = ContextInForce(get_condition("N1").context, 0.0, ContextStatus.CURRENT)

@@ -22,8 +22,8 @@ from vlm_case.episode.compose import run_episode
 from vlm_case.episode.result import EpisodeResult
 from vlm_case.loop.config import LoopConfig
 from vlm_case.loop.outcome import Outcome
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 
 TOWN04 = load_route("town04")
 FIRST_ARC_M = (63.7, 370.6)
@@ -39,7 +39,7 @@ ORACLE = ContextConfig(backend="oracle")
 def _run(
     controller: str, condition: str, speed_kph: float, loop: LoopConfig | None = None
 ) -> EpisodeResult:
-    scenario = make_scenario("town04", condition, speed_kph)
+    scenario = paper_scenario("town04", condition, speed_kph)
     config = VlmCaseConfig(
         loop=loop if loop is not None else LoopConfig(),
         controller=ControllerConfig(name=controller),
@@ -146,7 +146,7 @@ def test_rti_mode_drives_the_snowy_town03_route_in_lane() -> None:
     config = VlmCaseConfig(
         controller=ControllerConfig(name="case-mpc", mpc=MpcConfig(solver=SolverKind.RTI))
     )
-    result = run_episode(make_scenario("town03", "N3", 60.0), config=config, route=route)
+    result = run_episode(paper_scenario("town03", "N3", 60.0), config=config, route=route)
     assert result.outcome is Outcome.SUCCESS
     assert result.metrics.min_footprint_clearance_m > 0.0
     assert np.all(result.log["iterations"][result.log["fallback"] == 0] == 1)  # one SQP step
@@ -168,7 +168,7 @@ def test_the_log_shows_the_theta_each_variant_planned_with() -> None:
             controller=ControllerConfig(name=controller),
             context=ORACLE,
         )
-        log = run_episode(make_scenario("town03", "C2", 40.0), config=config).log
+        log = run_episode(paper_scenario("town03", "C2", 40.0), config=config).log
         assert np.all(log["mu_used"] == mu), controller
         assert np.allclose(log["o_f_used"], o_f), controller
         assert np.all(log["mu_context"] == 0.4)

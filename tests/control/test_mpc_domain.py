@@ -17,12 +17,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vlm_case.context.conditions import get_condition
 from vlm_case.context.in_force import ContextInForce, ContextStatus
 from vlm_case.control.base import Observation
 from vlm_case.control.mpc.domain import DOMAIN
 from vlm_case.control.mpc.variants import make_mpc
 from vlm_case.envelope.parameters import EnvelopeParameters
+from vlm_case.scenarios.paper import get_condition
 
 PREVIEW_M = np.arange(0.0, 151.0, 5.0)
 

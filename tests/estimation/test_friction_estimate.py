@@ -15,10 +15,10 @@ from vlm_case.estimation.config import FrictionEstimateConfig
 from vlm_case.estimation.friction import FrictionEstimate, FrictionEstimator
 from vlm_case.estimation.sensors import TyreReading
 from vlm_case.estimation.tyre_likelihood import MU_GRID, log_likelihood
-from vlm_case.experiments.catalogue import paper_spec
 from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run
 from vlm_case.experiments.studies import friction
 from vlm_case.loop.log_schema import RunLog
+from vlm_case.scenarios.catalogue import paper_spec
 from vlm_case.sim.plant import Plant
 from vlm_case.validation import ConfigError
 from vlm_case.vehicle.config import TyreConfig, VehicleConfig

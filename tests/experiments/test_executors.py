@@ -10,9 +10,9 @@ import pytest
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run, plan_user_scenarios
-from vlm_case.experiments.scenario_file import load_scenarios
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
+from vlm_case.scenarios.scenario_file import load_scenarios
 
 WALL_CLOCK_COLUMNS = {"solve_time_s"}
 """Log columns that measure the machine, not the run."""

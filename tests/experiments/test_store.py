@@ -15,9 +15,9 @@ import pytest
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run, plan_user_scenarios
-from vlm_case.experiments.scenario_file import load_scenarios
 from vlm_case.experiments.store import DB_FILE, LOGS_DIR, ResultStore, StoreError
 from vlm_case.experiments.sweep import run_sweep
+from vlm_case.scenarios.scenario_file import load_scenarios
 
 
 @pytest.fixture(scope="module")
@@ -214,7 +214,7 @@ def test_a_run_that_raises_is_reported_not_stored(
     monkeypatch.setattr(runs, "_execute", broken)
     from dataclasses import replace
 
-    from vlm_case.experiments.catalogue import paper_spec
+    from vlm_case.scenarios.catalogue import paper_spec
 
     config = VlmCaseConfig()
     config = replace(config, context=replace(config.context, backend="oracle"))

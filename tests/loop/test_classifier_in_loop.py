@@ -10,7 +10,7 @@ import pytest
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.config import ContextConfig
 from vlm_case.episode.compose import run_episode
-from vlm_case.sim.scenario import make_scenario
+from vlm_case.scenarios.catalogue import paper_scenario
 
 
 @pytest.mark.parametrize(
@@ -25,7 +25,7 @@ def test_case_mpc_completes_the_route_reading_the_camera(
         context=ContextConfig(backend="classifier"),
         controller=replace(default.controller, name="case-mpc"),
     )
-    scenario = make_scenario(town, condition, speed_kph)
+    scenario = paper_scenario(town, condition, speed_kph)
     result = run_episode(scenario, config=config, seed=0)
     assert result.outcome.value == "success", result.summary()
     log = result.log
@@ -56,7 +56,7 @@ def test_the_camera_shows_a_surface_change_before_the_wheels_reach_it(renderer: 
     route = load_route("town04")
     change_s = route.route_start_s_m + 0.5 * route.length_m
     profile = SurfaceProfile((0.0, change_s), (RoadSurface.DRY, RoadSurface.SNOW))
-    scenario = replace(make_scenario("town04", "N1", 70.0), surfaces=profile)
+    scenario = replace(paper_scenario("town04", "N1", 70.0), surfaces=profile)
     classifier = ClassifierBackend.load()
     readings = {}
     for seed in (11, 12):

@@ -21,10 +21,10 @@ from vlm_case.control.base import ControlOutput, Observation
 from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.episode.compose import compose_loop, compose_run, run_episode
 from vlm_case.loop.config import LoopConfig
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.camera import feed as camera_feed
 from vlm_case.sim.camera.renderer import RendererUnavailableError
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.sim.surfaces import SurfaceProfile
 
 TOWN03 = load_route("town03")
@@ -37,7 +37,7 @@ def _config(**context: object) -> VlmCaseConfig:
 
 
 def test_runs_with_the_surrogate_are_the_same_for_a_seed() -> None:
-    scenario = make_scenario("town03", "C2", 40.0)
+    scenario = paper_scenario("town03", "C2", 40.0)
     config = _config(
         backend="surrogate",
         surrogate=replace(
@@ -64,7 +64,7 @@ def test_runs_with_the_surrogate_are_the_same_for_a_seed() -> None:
 
 
 def test_the_oracle_answers_the_surface_under_the_car() -> None:
-    base = make_scenario("town03", "N1", 40.0)  # dry, clear day
+    base = paper_scenario("town03", "N1", 40.0)  # dry, clear day
     turn = TOWN03.route_start_s_m + 40.0
     scenario = replace(
         base, surfaces=SurfaceProfile((0.0, turn), (RoadSurface.DRY, RoadSurface.SNOW))
@@ -82,7 +82,7 @@ def test_the_physics_is_not_the_perception() -> None:
     # the road: the true friction stays the world's 0.2.
     mapping = MappingConfig(friction=FrictionTableConfig(snow=0.3))
     config = replace(_config(), mapping=mapping)
-    scenario = make_scenario("town03", "N3", 40.0, config.road)
+    scenario = paper_scenario("town03", "N3", 40.0, config.road)
     log = run_episode(scenario, config=config, route=TOWN03).log
     assert np.all(log["mu_true"] == 0.2)
     current = log["context_status"] == "current"
@@ -90,7 +90,7 @@ def test_the_physics_is_not_the_perception() -> None:
 
 
 def test_a_backend_that_needs_no_image_gets_no_camera() -> None:
-    loop = compose_loop(_config(), make_scenario("town03", "N1", 40.0), route=TOWN03)
+    loop = compose_loop(_config(), paper_scenario("town03", "N1", 40.0), route=TOWN03)
     assert loop.perception.camera is None
     loop.close()
 
@@ -98,7 +98,7 @@ def test_a_backend_that_needs_no_image_gets_no_camera() -> None:
 def test_the_log_says_what_the_context_did() -> None:
     guard = SafeguardConfig(enabled=False)
     config = _config(backend="surrogate", safeguard=guard)
-    log = run_episode(make_scenario("town03", "C3", 40.0), config=config, route=TOWN03).log
+    log = run_episode(paper_scenario("town03", "C3", 40.0), config=config, route=TOWN03).log
     assert log["context_status"][0] == "waiting"
     assert log["context_in_force"][0] == "snow/heavy_rain/night/none"  # the conservative one
     assert np.isinf(log["context_age_s"][0])
@@ -114,7 +114,7 @@ def test_every_backend_hands_the_same_context_to_vlm_mpc_through_the_observation
     config = replace(
         _config(backend=backend), controller=replace(VlmCaseConfig().controller, name="vlm-mpc")
     )
-    result = run_episode(make_scenario("town03", "L2", 40.0), config=config, route=TOWN03)
+    result = run_episode(paper_scenario("town03", "L2", 40.0), config=config, route=TOWN03)
     assert result.outcome is not None
     assert result.summary()["context_backend"] == backend
 
@@ -126,7 +126,7 @@ def test_a_camera_backend_where_nothing_renders_fails_before_the_run(
         raise RendererUnavailableError(f"no EGL display for {width_px}x{height_px}")
 
     monkeypatch.setattr(camera_feed, "Renderer", no_egl)
-    scenario = make_scenario("town03", "N1", 40.0)
+    scenario = paper_scenario("town03", "N1", 40.0)
     with pytest.raises(RendererUnavailableError, match="--context oracle"):
         compose_loop(_config(backend="classifier"), scenario, route=TOWN03)
 
@@ -158,7 +158,7 @@ class _StopError(Exception):
 def test_in_real_time_the_loop_is_paced_and_the_context_arrives_on_the_wall_clock() -> None:
     config = _config(backend="surrogate", realtime=True)
     controller = _StopAfter(steps=40)  # 2 s of control periods
-    scenario = make_scenario("town03", "N1", 40.0)
+    scenario = paper_scenario("town03", "N1", 40.0)
     run = compose_run(config, scenario, route=TOWN03, controller=controller)
     start = time.monotonic()
     with pytest.raises(_StopError):

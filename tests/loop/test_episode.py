@@ -15,8 +15,9 @@ from vlm_case.episode.compose import compose_loop, run_episode
 from vlm_case.loop.config import LoopConfig
 from vlm_case.loop.log_schema import LOG_COLUMNS
 from vlm_case.loop.outcome import Outcome
+from vlm_case.scenarios.catalogue import paper_catalogue, paper_scenario
+from vlm_case.sim.config import RoadConfig
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario, paper_scenarios
 from vlm_case.validation import InvalidInputError
 
 TOWN03 = load_route("town03")
@@ -26,7 +27,7 @@ TOWN04 = load_route("town04")
 def _run(town: str, condition: str, speed: float, seed: int = 0):  # type: ignore[no-untyped-def]
     route = TOWN03 if town == "town03" else TOWN04
     return run_episode(
-        make_scenario(town, condition, speed), PurePursuitController(route), seed=seed, route=route
+        paper_scenario(town, condition, speed), PurePursuitController(route), seed=seed, route=route
     )
 
 
@@ -78,7 +79,7 @@ def test_a_failed_run_is_driven_on_to_where_the_paper_ends_it() -> None:
     assert result.metrics.min_clearance_m <= -0.95 + 1e-9  # the paper's negative clearance
     assert result.summary()["paper_outcome"] == "lane_departure"
     without = run_episode(
-        make_scenario("town04", "N3", 90.0),
+        paper_scenario("town04", "N3", 90.0),
         PurePursuitController(TOWN04),
         route=TOWN04,
         config=VlmCaseConfig(loop=LoopConfig(failure_overrun_s=0.0)),
@@ -128,7 +129,7 @@ class _BadController:
 def test_bad_actions_end_the_run_as_a_controller_fault(
     accel: float, steer: float, message: str
 ) -> None:
-    scenario = make_scenario("town04", "N1", 70.0)
+    scenario = paper_scenario("town04", "N1", 70.0)
     loop = compose_loop(VlmCaseConfig(), scenario, route=TOWN04)
     controller = _BadController(accel, steer, after_steps=10)
     while True:
@@ -146,7 +147,7 @@ def test_bad_actions_end_the_run_as_a_controller_fault(
 
 
 def test_a_finished_run_cannot_be_stepped() -> None:
-    loop = compose_loop(VlmCaseConfig(), make_scenario("town03", "N1", 40.0), route=TOWN03)
+    loop = compose_loop(VlmCaseConfig(), paper_scenario("town03", "N1", 40.0), route=TOWN03)
     with pytest.raises(RuntimeError, match="not ended"):
         loop.result()
     loop.observe()
@@ -156,7 +157,7 @@ def test_a_finished_run_cannot_be_stepped() -> None:
 
 
 def test_a_car_that_never_drives_times_out() -> None:
-    scenario = make_scenario("town03", "C1", 40.0)
+    scenario = paper_scenario("town03", "C1", 40.0)
     loop = compose_loop(VlmCaseConfig(), scenario, route=TOWN03)
     while True:
         loop.observe()
@@ -176,11 +177,11 @@ def test_a_car_that_never_drives_times_out() -> None:
 )
 def test_bad_scenarios_are_rejected(town: str, condition: str, speed: float, message: str) -> None:
     with pytest.raises(InvalidInputError, match=message):
-        make_scenario(town, condition, speed)
+        paper_scenario(town, condition, speed)
 
 
 def test_the_paper_catalogue_has_66_scenarios() -> None:
-    scenarios = paper_scenarios()
+    scenarios = [spec.build(RoadConfig())[0] for spec in paper_catalogue()]
     assert len(scenarios) == 66
     assert len({s.scenario_id for s in scenarios}) == 66
     by_group: dict[str, int] = {}

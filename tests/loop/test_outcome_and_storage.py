@@ -27,8 +27,8 @@ from vlm_case.episode.storage import (
 from vlm_case.loop.log_schema import COLUMN_KINDS, LOG_COLUMNS, LOG_SCHEMA_VERSION, ColumnKind
 from vlm_case.loop.metrics import time_to_collision_s
 from vlm_case.loop.outcome import Outcome, StepFacts, classify_step, paper_failure
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 
 FREE = StepFacts(
     footprint_clearance_m=0.5,
@@ -90,7 +90,7 @@ def test_ttc_counts_only_closing() -> None:
 @pytest.fixture(scope="module")
 def result() -> EpisodeResult:
     route = load_route("town03")
-    return run_episode(make_scenario("town03", "C2", 40.0), route=route)
+    return run_episode(paper_scenario("town03", "C2", 40.0), route=route)
 
 
 @pytest.fixture
@@ -176,8 +176,8 @@ def test_a_killed_overwrite_leaves_the_old_run(stored: Path) -> None:
         "from pathlib import Path\n"
         "from vlm_case.episode.compose import run_episode\n"
         "from vlm_case.episode.storage import run_directory, write_run_files\n"
-        "from vlm_case.sim.scenario import make_scenario\n"
-        "result = run_episode(make_scenario('town03', 'N1', 40.0))\n"
+        "from vlm_case.scenarios.catalogue import paper_scenario\n"
+        "result = run_episode(paper_scenario('town03', 'N1', 40.0))\n"
         "with run_directory(Path(sys.argv[1]), overwrite=True) as staging:\n"
         "    write_run_files(result, staging)\n"
         "    print('written', flush=True)\n"

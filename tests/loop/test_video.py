@@ -11,9 +11,9 @@ from PIL import Image
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.episode.compose import run_episode
 from vlm_case.episode.video import envelope_margins, find_ffmpeg, write_video
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.route import load_route
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import InvalidInputError
 
 ROUTE = load_route("town03")
@@ -21,7 +21,7 @@ ROUTE = load_route("town03")
 
 @pytest.fixture(scope="module")
 def short_run() -> tuple[dict[str, np.ndarray], dict[str, object]]:
-    scenario = make_scenario("town03", "C2", 40.0)
+    scenario = paper_scenario("town03", "C2", 40.0)
     result = run_episode(scenario, route=ROUTE)
     log = {name: values[:60] for name, values in result.log.items()}  # 3 s
     return log, result.summary()

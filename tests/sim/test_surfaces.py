@@ -8,8 +8,8 @@ import pytest
 
 from vlm_case.context.config import ContextConfig
 from vlm_case.context.labels import RoadSurface
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.config import SurfaceFrictionConfig
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.sim.surfaces import SurfaceProfile
 from vlm_case.validation import ConfigError
 
@@ -36,7 +36,7 @@ def test_the_least_grip_in_view() -> None:
 
 
 def test_the_truth_ahead_sees_the_snow_before_the_wheels_do() -> None:
-    scenario = make_scenario("town03", "N1", 40.0)
+    scenario = paper_scenario("town03", "N1", 40.0)
     changed = replace(scenario, surfaces=SurfaceProfile((0.0, 300.0), (DRY, SNOW)))
     assert changed.truth_ahead(270.0, 0.0) == changed.truth_at(270.0)
     assert changed.truth_at(270.0).road_surface is DRY

@@ -7,10 +7,10 @@ import math
 
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.conditions import CONDITIONS
 from vlm_case.context.mapping import to_parameters
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
 from vlm_case.envelope.friction_circle import friction_limit_mps2
+from vlm_case.scenarios.paper import CONDITIONS
 
 SPEED_MPS = 25.0
 """90 km/h, the top speed of the paper's Town04 runs."""

@@ -14,10 +14,10 @@ from vlm_case.context.backends.registry import BACKENDS
 from vlm_case.control.config import SOLVERS
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.registry import CONTROLLERS
-from vlm_case.experiments.catalogue import PAPER_SEEDS, Group
 from vlm_case.experiments.executors import ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
+from vlm_case.scenarios.paper import PAPER_SEEDS, Group
 from vlm_case.validation import InvalidInputError
 
 
@@ -137,8 +137,8 @@ def sweep_text(summary: object, runs: int) -> str:
 
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Plan the sweep, run what the store lacks, report."""
-    from vlm_case.experiments.scenario_file import load_scenarios
     from vlm_case.experiments.sweep import run_sweep
+    from vlm_case.scenarios.scenario_file import load_scenarios
 
     if args.group is None and args.scenarios is None:
         raise InvalidInputError("give --group, --scenarios FILE, or both")

@@ -61,15 +61,12 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     import numpy as np
     from PIL import Image
 
-    from vlm_case.context.conditions import get_condition
+    from vlm_case.scenarios.paper import get_condition
+    from vlm_case.scenarios.scenario_file import conditions_from_mapping
     from vlm_case.sim.camera.appearance import appearance_for
     from vlm_case.sim.camera.renderer import Renderer
     from vlm_case.sim.camera.scene import TOWN_LAYOUTS, lead_centre_s_m
-    from vlm_case.sim.camera.weather import (
-        SCENARIO_CONDITIONS,
-        conditions_from_mapping,
-        labels_for,
-    )
+    from vlm_case.sim.camera.weather import labels_for
     from vlm_case.sim.route import load_route
 
     condition = get_condition(args.scenario)
@@ -87,7 +84,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     if gap < 0.0:
         raise InvalidInputError(f"--lead-gap-m: must be >= 0, got {gap}")
     lead_s_m = lead_centre_s_m(s_m, gap, config.vehicle.length_m) if gap > 0.0 else None
-    conditions = SCENARIO_CONDITIONS[condition.condition_id]
+    conditions = condition.look
     if args.conditions is not None:
         conditions = conditions_from_mapping(load_yaml_mapping(args.conditions))
     appearance = appearance_for(conditions, np.random.default_rng(args.seed))

@@ -9,12 +9,12 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.registry import BACKENDS
-from vlm_case.context.conditions import CONDITIONS
 from vlm_case.control.config import MPC_CONTROLLERS, SOLVERS
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.registry import CONTROLLERS
+from vlm_case.scenarios.catalogue import paper_scenario
+from vlm_case.scenarios.paper import CONDITIONS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
-from vlm_case.sim.scenario import make_scenario
 from vlm_case.validation import InvalidInputError
 
 
@@ -127,7 +127,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
     from vlm_case.episode.storage import run_directory, write_run_files
 
     resolved = with_choices(config, args)
-    scenario = make_scenario(args.town, args.scenario, args.speed_kph, resolved.road)
+    scenario = paper_scenario(args.town, args.scenario, args.speed_kph, resolved.road)
     route = load_route(scenario.town) if args.route_csv is None else load_route_csv(args.route_csv)
     video = None
     with run_directory(args.out, overwrite=args.overwrite) as staging:

@@ -30,8 +30,8 @@ from vlm_case.control.base import ControlOutput
 from vlm_case.episode.compose import compose_loop
 from vlm_case.loop.closed_loop import ClosedLoop
 from vlm_case.loop.outcome import Outcome
+from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.sim.route import Route, load_route
-from vlm_case.sim.scenario import make_scenario
 
 ENV_ID = "vlm_case/LaneFollow-v0"
 GAP_CAP_M = 200.0
@@ -59,7 +59,7 @@ class LaneFollowEnv(gym.Env[np.ndarray, np.ndarray]):
         config: VlmCaseConfig | None = None,
     ) -> None:
         self._config = config if config is not None else VlmCaseConfig()
-        self._scenario = make_scenario(town, scenario, speed_kph, self._config.road)
+        self._scenario = paper_scenario(town, scenario, speed_kph, self._config.road)
         self._route: Route = load_route(self._scenario.town)
         vehicle = self._config.vehicle
         self.action_space = spaces.Box(

@@ -19,13 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image, ImageDraw, ImageFont
 
-from vlm_case.context.conditions import get_condition
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import Action, LaneState, evaluate_envelope
+from vlm_case.scenarios.paper import get_condition
 from vlm_case.sim.camera.appearance import appearance_for
 from vlm_case.sim.camera.renderer import Renderer
 from vlm_case.sim.camera.scene import TOWN_LAYOUTS, SceneLayout
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS
 from vlm_case.sim.route import Route
 from vlm_case.validation import InvalidInputError
 
@@ -133,7 +132,7 @@ def _frames(
     context = get_condition(condition_id).context
     town = str(summary.get("town", ""))
     layout = TOWN_LAYOUTS.get(town, SceneLayout())
-    appearance = appearance_for(SCENARIO_CONDITIONS[condition_id], np.random.default_rng(seed))
+    appearance = appearance_for(get_condition(condition_id).look, np.random.default_rng(seed))
     margins = envelope_margins(log, envelope)
     mu_shown, o_f_shown = theta_shown(log)
     width, height = size

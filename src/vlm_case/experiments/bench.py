@@ -25,7 +25,7 @@ from vlm_case.control.mpc.controller import MpcController
 from vlm_case.control.registry import build_controller
 from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.episode.compose import compose_run
-from vlm_case.sim.scenario import make_scenario
+from vlm_case.scenarios.catalogue import paper_scenario
 
 _NO_ROUTE: Any = None
 """The MPC reads the road from its observations, not from a route."""
@@ -97,7 +97,7 @@ def record_episode(
 ) -> list[tuple[Observation, EnvelopeParameters]]:
     """The observations of one closed-loop CASE-MPC (fatrop) run."""
     recording = _with_solver(config, SolverKind.FATROP)
-    scenario = make_scenario(town, condition, speed_kph, recording.road)
+    scenario = paper_scenario(town, condition, speed_kph, recording.road)
     inner = _mpc(recording)
     recorder = _Recorder(inner)
     compose_run(recording, scenario, controller=recorder).drive()

@@ -22,12 +22,8 @@ from typing import Any
 import numpy as np
 
 from vlm_case.experiments.store import ResultStore
-from vlm_case.experiments.tables import (
-    CONDITION_LABELS,
-    CONTROLLER_LABELS,
-    LEAD_BRAKING_CONTROLLERS,
-)
-from vlm_case.sim.scenario import TOWN_SPEEDS_KPH
+from vlm_case.experiments.tables import CONDITION_LABELS
+from vlm_case.scenarios.paper import CONTROLLER_LABELS, GROUP_CONTROLLERS, TOWN_SPEEDS_KPH, Group
 
 OUTCOME_COLOURS = {
     "success": "#4c9a2a",
@@ -45,7 +41,6 @@ CONTROLLER_COLOURS = {
     "friction-only-mpc": "#f4a582",
     "case-mpc": "#1b7837",
 }
-NO_LEAD_CONTROLLERS = ("base-mpc", "fixed-envelope-mpc", "case-mpc")
 
 
 def pyplot() -> Any:
@@ -103,7 +98,9 @@ def figure5_outcomes(records: list[dict[str, Any]], directory: Path) -> list[Pat
     conditions = ("C1", "C2", "C3")
     braking = [r for r in records if r["condition"] in conditions]
     controllers = [
-        c for c in LEAD_BRAKING_CONTROLLERS if any(r["controller"] == c for r in braking)
+        c
+        for c in GROUP_CONTROLLERS[Group.LEAD_BRAKING]
+        if any(r["controller"] == c for r in braking)
     ]
     if not controllers:
         return []
@@ -165,7 +162,7 @@ def figure6_trajectories(
     found = {
         (town, c): _find(records, "C3", c, town, speed)
         for town, speed in panels
-        for c in LEAD_BRAKING_CONTROLLERS
+        for c in GROUP_CONTROLLERS[Group.LEAD_BRAKING]
     }
     if not any(found.values()):
         return []
@@ -175,7 +172,7 @@ def figure6_trajectories(
     for column, (town, speed) in enumerate(panels):
         offset_axis, speed_axis = axes[0, column], axes[1, column]
         width = None
-        for controller in LEAD_BRAKING_CONTROLLERS:
+        for controller in GROUP_CONTROLLERS[Group.LEAD_BRAKING]:
             record = found[(town, controller)]
             if record is None:
                 continue
@@ -265,7 +262,7 @@ def figure7_snow_speed(
         for town, speeds in TOWN_SPEEDS_KPH.items()
         for speed in speeds
     ]
-    lines = [("N3", c, CONTROLLER_LABELS[c]) for c in NO_LEAD_CONTROLLERS]
+    lines = [("N3", c, CONTROLLER_LABELS[c]) for c in GROUP_CONTROLLERS[Group.NO_LEAD]]
     return _trace_grid(
         store,
         records,
@@ -289,7 +286,7 @@ def figure8_following_gap(
         speed = _top_speed(records, "L1", town)
         if speed is None:
             continue
-        controllers = LEAD_BRAKING_CONTROLLERS
+        controllers = GROUP_CONTROLLERS[Group.LEAD_BRAKING]
         figure, axes = plt.subplots(
             1, len(controllers), figsize=(4.0 * len(controllers), 3.4), sharey=True
         )

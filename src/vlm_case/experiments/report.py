@@ -27,12 +27,12 @@ from vlm_case.experiments.studies.report_section import study_sections
 from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.experiments.tables import (
     CONDITION_LABELS,
-    CONTROLLER_LABELS,
     MARK,
     Table,
     TableRow,
     to_markdown,
 )
+from vlm_case.scenarios.paper import CLAIMS, CONTROLLER_LABELS, Claim, ClaimKind
 
 
 @dataclass(frozen=True)
@@ -208,95 +208,47 @@ def disagreement_sections(tables: list[Table], records: list[dict[str, Any]]) ->
     return "\n".join(lines) if lines else "Every cell agrees with the paper within its spread.\n"
 
 
-def _share(
-    records: list[dict[str, Any]], **match: tuple[str, ...]
-) -> tuple[int, int, Counter[str]]:
-    """(successes, runs, outcome counts) of the records whose fields are among those given."""
-    chosen = [r for r in records if all(r[k] in v for k, v in match.items())]
+def _claim_runs(records: list[dict[str, Any]], claim: Claim) -> list[dict[str, Any]]:
+    """The records a claim is about (its controllers and conditions; empty: any)."""
+    return [
+        r
+        for r in records
+        if (not claim.controllers or r["controller"] in claim.controllers)
+        and (not claim.conditions or r["condition"] in claim.conditions)
+    ]
+
+
+def _claim_result(records: list[dict[str, Any]], claim: Claim) -> str:
+    """What our runs show for one claim."""
+    chosen = _claim_runs(records, claim)
+    if claim.kind is ClaimKind.GAP_TREND:
+        gaps = {
+            condition: [
+                float(r["mean_gap_m"])
+                for r in chosen
+                if r["condition"] == condition
+                and r["outcome"] == "success"
+                and r.get("mean_gap_m") is not None
+            ]
+            for condition in claim.conditions
+        }
+        if not all(gaps.values()):
+            return "no runs in this report"
+        return " -> ".join(f"{sum(v) / len(v):.1f} m" for v in gaps.values())
+    if not chosen:
+        return "no runs in this report"
     outcomes = Counter(str(r["outcome"]) for r in chosen)
-    return outcomes["success"], len(chosen), outcomes
+    ours = f"{outcomes['success']}/{len(chosen)} succeed"
+    failed = {k: v for k, v in outcomes.items() if k != "success"}
+    if failed:
+        ours += " (" + _outcomes_text(failed) + ")"
+    return ours
 
 
 def claims_section(records: list[dict[str, Any]]) -> str:
-    """The paper's findings, each beside what our runs show (cells without runs say so)."""
-    braking = ("C1", "C2", "C3")
-    rows: list[tuple[str, str, str]] = []
-
-    def add(claim: str, paper: str, **match: tuple[str, ...]) -> None:
-        successes, runs, outcomes = _share(records, **match)
-        if not runs:
-            rows.append((claim, paper, "no runs in this report"))
-            return
-        ours = f"{successes}/{runs} succeed"
-        failed = {k: v for k, v in outcomes.items() if k != "success"}
-        if failed:
-            ours += " (" + _outcomes_text(failed) + ")"
-        rows.append((claim, paper, ours))
-
-    add("VLM-CASE-MPC succeeds in every run of every group", "198/198", controller=("case-mpc",))
-    add(
-        "Base MPC leaves the lane on snow without a lead",
-        "6/18 succeed, at the lowest speeds",
-        controller=("base-mpc",),
-        condition=("N3",),
-    )
-    add(
-        "Fixed-Envelope MPC leaves the lane on snow without a lead",
-        "6/18 succeed, at the lowest speeds",
-        controller=("fixed-envelope-mpc",),
-        condition=("N3",),
-    )
-    add(
-        "Base MPC keeps no following margin in lead braking",
-        "28/54 succeed (C2 50 %, C3 5.6 %: unsafe stops and lane departures)",
-        controller=("base-mpc",),
-        condition=braking,
-    )
-    add(
-        "VLM-MPC follows safely but slides on low friction in lead braking",
-        "41/54 succeed (4 heading errors on C2, 9 lane departures on C3)",
-        controller=("vlm-mpc",),
-        condition=braking,
-    )
-    add(
-        "Fixed-Envelope MPC rarely fails behind the lead, slides on snow",
-        "44/54 succeed (C3 50 %)",
-        controller=("fixed-envelope-mpc",),
-        condition=braking,
-    )
-    add(
-        "Friction-only adaptation clears the snow condition",
-        "18/18 on C3",
-        controller=("friction-only-mpc",),
-        condition=("C3",),
-    )
-    add(
-        "Visibility-only adaptation clears the wet night condition",
-        "18/18 on C2",
-        controller=("visibility-only-mpc",),
-        condition=("C2",),
-    )
-    add(
-        "Every controller completes constant-lead following",
-        "360/360",
-        condition=("L1", "L2", "L3", "L4", "L5"),
-    )
-    gaps = {
-        condition: [
-            float(r["mean_gap_m"])
-            for r in records
-            if r["controller"] == "case-mpc"
-            and r["condition"] == condition
-            and r["outcome"] == "success"
-            and r.get("mean_gap_m") is not None
-        ]
-        for condition in ("L1", "L5")
-    }
-    if all(gaps.values()):
-        ours = " -> ".join(f"{sum(v) / len(v):.1f} m" for v in gaps.values())
-    else:
-        ours = "no runs in this report"
-    rows.append(("VLM-CASE-MPC's mean gap widens from L1 to L5", "24.0 -> 47.6 m", ours))
+    """The paper's findings (:data:`vlm_case.scenarios.paper.CLAIMS`), each beside what our
+    runs show (claims without runs say so)."""
+    rows = [(claim.finding, claim.published, _claim_result(records, claim)) for claim in CLAIMS]
     lines = ["| The paper finds | The paper | Our runs |", "| --- | --- | --- |"]
     lines += [f"| {claim} | {paper} | {ours} |" for claim, paper, ours in rows]
     return "\n".join(lines) + "\n"

@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 from vlm_case.config import VlmCaseConfig
-from vlm_case.experiments.catalogue import GROUP_CONTROLLERS, PAPER_SEEDS, Group, paper_spec
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.figures import write_figures
 from vlm_case.experiments.perception_table import (
@@ -32,7 +31,8 @@ from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
 from vlm_case.experiments.tables import write_tables
-from vlm_case.sim.scenario import TOWN_SPEEDS_KPH
+from vlm_case.scenarios.catalogue import paper_spec
+from vlm_case.scenarios.paper import GROUP_CONTROLLERS, PAPER_SEEDS, TOWN_SPEEDS_KPH, Group
 from vlm_case.validation import UnavailableError
 
 FULL_PERCEPTION_FRAMES = 1056
@@ -40,7 +40,7 @@ QUICK_PERCEPTION_FRAMES = 96
 QUICK_CONDITIONS: dict[Group, tuple[str, ...]] = {
     Group.NO_LEAD: ("N1", "N3"),
     Group.CONSTANT_LEAD: ("L1", "L5"),
-    Group.LEAD_BRAKE: ("C1", "C2", "C3"),
+    Group.LEAD_BRAKING: ("C1", "C2", "C3"),
     Group.ABLATION: ("C1", "C2", "C3"),
 }
 

@@ -25,16 +25,9 @@ import pyarrow.parquet as pq
 
 from vlm_case import __version__
 from vlm_case.config import VlmCaseConfig, dump_config
-from vlm_case.experiments.catalogue import (
-    GROUP_CONTROLLERS,
-    Group,
-    RouteSpec,
-    ScenarioSpec,
-    group_plan,
-    paper_catalogue,
-)
+from vlm_case.scenarios.catalogue import RouteSpec, ScenarioSpec, group_plan, paper_catalogue
+from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
-from vlm_case.sim.scenario import ScenarioGroup
 from vlm_case.validation import InvalidInputError, json_safe, to_plain
 
 RESULTS_VERSION = 1
@@ -111,14 +104,6 @@ def plan_runs(
     return runs
 
 
-USER_GROUP_CONTROLLERS: dict[ScenarioGroup, tuple[str, ...]] = {
-    ScenarioGroup.NO_LEAD: GROUP_CONTROLLERS[Group.NO_LEAD],
-    ScenarioGroup.CONSTANT_LEAD: GROUP_CONTROLLERS[Group.CONSTANT_LEAD],
-    ScenarioGroup.LEAD_BRAKING: GROUP_CONTROLLERS[Group.LEAD_BRAKE],
-}
-"""Controllers a user scenario runs with unless told: those of its group in the paper."""
-
-
 def plan_group(
     group: Group, controllers: tuple[str, ...] | None, seeds: tuple[int, ...], config: VlmCaseConfig
 ) -> list[RunSpec]:
@@ -139,7 +124,8 @@ def plan_user_scenarios(
     """The runs of user scenarios (each with its group's controllers unless told)."""
     runs: list[RunSpec] = []
     for spec in specs:
-        chosen = controllers if controllers is not None else USER_GROUP_CONTROLLERS[spec.group]
+        paper_group = GROUP_CONTROLLERS[Group(spec.group.value)]  # its group's in the paper
+        chosen = controllers if controllers is not None else paper_group
         runs += plan_runs([spec], chosen, seeds, config)
     return runs
 

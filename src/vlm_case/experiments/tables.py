@@ -28,32 +28,17 @@ from pathlib import Path
 from typing import Any
 
 from vlm_case.experiments.aggregate import CellMetrics, Stat, by_cell
+from vlm_case.scenarios.paper import (
+    CONDITIONS,
+    CONTROLLER_LABELS,
+    GROUP_CONDITIONS,
+    GROUP_CONTROLLERS,
+    Group,
+)
+from vlm_case.sim.scenario import ScenarioGroup
 
-CONTROLLER_LABELS: dict[str, str] = {
-    "base-mpc": "Base MPC",
-    "vlm-mpc": "VLM-MPC",
-    "fixed-envelope-mpc": "Fixed-Envelope MPC",
-    "visibility-only-mpc": "Visibility-only adaptation",
-    "friction-only-mpc": "Friction-only adaptation",
-    "case-mpc": "VLM-CASE-MPC (Ours)",
-    "pure-pursuit": "Pure pursuit",
-    "pure-pursuit+filter": "Pure pursuit + safety filter",
-}
-"""Controllers as the paper names them."""
-
-CONDITION_LABELS: dict[str, str] = {
-    "N1": "N1 dry",
-    "N2": "N2 wet",
-    "N3": "N3 snow",
-    "L1": "L1 clear day",
-    "L2": "L2 fog day",
-    "L3": "L3 night strong",
-    "L4": "L4 night partial",
-    "L5": "L5 night none",
-    "C1": "C1 dry",
-    "C2": "C2 wet",
-    "C3": "C3 snow",
-}
+CONDITION_LABELS: dict[str, str] = {c.condition_id: c.label for c in CONDITIONS.values()}
+"""Conditions as the tables print them."""
 
 MARK = "†"
 
@@ -142,13 +127,12 @@ class TableSpec:
     note: str
 
 
-LEAD_BRAKING_CONTROLLERS = ("base-mpc", "vlm-mpc", "fixed-envelope-mpc", "case-mpc")
 TABLES: tuple[TableSpec, ...] = (
     TableSpec(
         "table2_lead_brake",
         "Table 2: lead braking by condition and controller",
-        ("C1", "C2", "C3"),
-        LEAD_BRAKING_CONTROLLERS,
+        GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING],
+        GROUP_CONTROLLERS[Group.LEAD_BRAKING],
         (SUCCESS, FAILURES, MIN_TTC, CLEARANCE, LATERAL),
         "lead_brake_main.csv",
         "Min TTC over runs without a lane-keeping failure that closed on the lead; the rest "
@@ -157,8 +141,8 @@ TABLES: tuple[TableSpec, ...] = (
     TableSpec(
         "table3_no_lead",
         "Table 3: no lead by road surface and controller",
-        ("N1", "N2", "N3"),
-        ("base-mpc", "fixed-envelope-mpc", "case-mpc"),
+        GROUP_CONDITIONS[ScenarioGroup.NO_LEAD],
+        GROUP_CONTROLLERS[Group.NO_LEAD],
         (SUCCESS, FAILURES, SPEED, CLEARANCE, LATERAL),
         "no_lead_main.csv",
         "Mean speed over successful runs; the rest over all runs.",
@@ -166,8 +150,8 @@ TABLES: tuple[TableSpec, ...] = (
     TableSpec(
         "table4_constant_lead",
         "Table 4: constant lead by visibility condition and controller",
-        ("L1", "L2", "L3", "L4", "L5"),
-        LEAD_BRAKING_CONTROLLERS,
+        GROUP_CONDITIONS[ScenarioGroup.CONSTANT_LEAD],
+        GROUP_CONTROLLERS[Group.CONSTANT_LEAD],
         (SUCCESS, GAP, GAP_CONVERGED, CLEARANCE, LATERAL),
         "constant_lead_main.csv",
         "Mean gaps over successful runs (after convergence: the run's second half); the rest "
@@ -176,8 +160,8 @@ TABLES: tuple[TableSpec, ...] = (
     TableSpec(
         "table5_ablation",
         "Table 5: ablation on lead braking",
-        ("C1", "C2", "C3"),
-        ("fixed-envelope-mpc", "visibility-only-mpc", "friction-only-mpc", "case-mpc"),
+        GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING],
+        GROUP_CONTROLLERS[Group.ABLATION],
         (SUCCESS, FAILURES, MIN_TTC, CLEARANCE, LATERAL),
         "lead_brake_ablation.csv",
         "Visibility-only and friction-only adapt one parameter, the other frozen at its "

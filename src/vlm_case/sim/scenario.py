@@ -1,9 +1,9 @@
-"""The paper's scenarios: a town, a condition and a swept speed (SPEC §6).
+"""What the simulator drives: a town's course, the true conditions, speeds and the lead.
 
-No-lead N1-N3 sweep the ego's target speed; constant-lead L1-L5 and lead-braking C1-C3 sweep
-the lead's speed while the ego targets 60 km/h on Town03 and 90 km/h on Town04. The road's
-surface is the condition's, uniform along the course unless a profile is given; its friction
-is the world's (:class:`vlm_case.sim.surfaces.RoadConfig`), not the perception mapping's.
+A :class:`Scenario` is built from a scenario's description
+(:class:`vlm_case.scenarios.catalogue.ScenarioSpec`: the paper's, or a user's). The road's
+surface is the context's, uniform along the course unless a profile is given; its friction is
+the world's (:class:`vlm_case.sim.config.RoadConfig`), not the perception mapping's.
 """
 
 from __future__ import annotations
@@ -11,40 +11,22 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field, replace
 
-from vlm_case.context.conditions import get_condition
+from vlm_case.constants import KPH
 from vlm_case.context.labels import SceneContext
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions
-from vlm_case.sim.config import RoadConfig, SurfaceFrictionConfig
+from vlm_case.sim.camera.weather import CarlaConditions
+from vlm_case.sim.config import SurfaceFrictionConfig
 from vlm_case.sim.friction import FrictionProfile
-from vlm_case.sim.lead import LeadBrakeModel, LeadProfile, LeadSpec
+from vlm_case.sim.lead import LeadBrakeModel, LeadSpec
 from vlm_case.sim.surfaces import SurfaceProfile
-from vlm_case.validation import InvalidInputError, require_positive
-
-KPH = 1.0 / 3.6
-
-TOWN_SPEEDS_KPH: dict[str, tuple[float, ...]] = {
-    "town03": (40.0, 50.0, 60.0),
-    "town04": (70.0, 80.0, 90.0),
-}
-"""The speeds swept on each town."""
-
-EGO_TARGET_WITH_LEAD_KPH: dict[str, float] = {"town03": 60.0, "town04": 90.0}
-"""The ego's target speed in the constant-lead and lead-braking groups."""
+from vlm_case.validation import require_positive
 
 
 class ScenarioGroup(enum.StrEnum):
-    """The paper's three experiment groups."""
+    """The three kinds of scenario, by the lead (the paper's experiment groups)."""
 
     NO_LEAD = "no_lead"
     CONSTANT_LEAD = "constant_lead"
     LEAD_BRAKING = "lead_braking"
-
-
-_GROUP_BY_PREFIX = {
-    "N": ScenarioGroup.NO_LEAD,
-    "L": ScenarioGroup.CONSTANT_LEAD,
-    "C": ScenarioGroup.LEAD_BRAKING,
-}
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,8 +63,6 @@ class Scenario:
         if self.surfaces is None:
             uniform = SurfaceProfile.uniform(self.context.road_surface)
             object.__setattr__(self, "surfaces", uniform)
-        if self.conditions is None and self.condition_id in SCENARIO_CONDITIONS:
-            object.__setattr__(self, "conditions", SCENARIO_CONDITIONS[self.condition_id])
 
     @property
     def surface_profile(self) -> SurfaceProfile:
@@ -118,71 +98,3 @@ class Scenario:
         return f"{self.town}-{self.condition_id}-{round(swept / KPH)}" + (
             "-ideal-lead" if ideal else ""
         )
-
-
-def make_scenario(
-    town: str,
-    condition_id: str,
-    speed_kph: float,
-    road: RoadConfig | None = None,
-) -> Scenario:
-    """Build a scenario; ``speed_kph`` is the ego target (N) or the lead speed (L, C).
-
-    Args:
-        town: ``"town03"`` or ``"town04"``.
-        condition_id: N1-N3, L1-L5 or C1-C3.
-        speed_kph: the swept speed.
-        road: the world's true friction per surface (the defaults if omitted).
-
-    Raises:
-        InvalidInputError: unknown town or condition, or a non-positive speed.
-    """
-    key = town.lower()
-    if key not in TOWN_SPEEDS_KPH:
-        raise InvalidInputError(f"unknown town {town!r}; known: {', '.join(TOWN_SPEEDS_KPH)}")
-    try:
-        condition = get_condition(condition_id)
-    except ValueError as error:
-        raise InvalidInputError(str(error)) from None
-    if not speed_kph > 0.0:
-        raise InvalidInputError(f"speed_kph: must be > 0, got {speed_kph!r}")
-    world = road if road is not None else RoadConfig()
-    group = _GROUP_BY_PREFIX[condition.condition_id[0]]
-    if group is ScenarioGroup.NO_LEAD:
-        return Scenario(
-            key,
-            condition.condition_id,
-            condition.context,
-            group,
-            speed_kph * KPH,
-            None,
-            road_friction=world.friction,
-        )
-    profile = (
-        LeadProfile.BRAKE_TO_STOP
-        if group is ScenarioGroup.LEAD_BRAKING
-        else LeadProfile.CONSTANT_SPEED
-    )
-    lead = LeadSpec(profile=profile, speed_mps=speed_kph * KPH)
-    target = EGO_TARGET_WITH_LEAD_KPH[key] * KPH
-    return Scenario(
-        key,
-        condition.condition_id,
-        condition.context,
-        group,
-        target,
-        lead,
-        road_friction=world.friction,
-    )
-
-
-def paper_scenarios(road: RoadConfig | None = None) -> list[Scenario]:
-    """The paper's 66 scenarios (18 no-lead, 30 constant-lead, 18 lead-braking)."""
-    groups = (("N1", "N2", "N3"), ("L1", "L2", "L3", "L4", "L5"), ("C1", "C2", "C3"))
-    return [
-        make_scenario(town, condition, speed, road)
-        for conditions in groups
-        for condition in conditions
-        for town, speeds in TOWN_SPEEDS_KPH.items()
-        for speed in speeds
-    ]

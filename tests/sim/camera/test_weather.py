@@ -7,7 +7,6 @@ import itertools
 import numpy as np
 import pytest
 
-from vlm_case.context.conditions import CONDITIONS
 from vlm_case.context.labels import (
     IlluminationAssistance,
     RoadSurface,
@@ -15,19 +14,16 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
+from vlm_case.scenarios.paper import CONDITIONS
+from vlm_case.scenarios.scenario_file import conditions_from_mapping
 from vlm_case.sim.camera.appearance import sample_conditions
-from vlm_case.sim.camera.weather import (
-    SCENARIO_CONDITIONS,
-    CarlaConditions,
-    conditions_from_mapping,
-    labels_for,
-)
+from vlm_case.sim.camera.weather import CarlaConditions, labels_for
 from vlm_case.validation import ConfigError, from_mapping
 
 
 @pytest.mark.parametrize("condition_id", sorted(CONDITIONS))
 def test_the_paper_conditions_carry_their_expected_labels(condition_id: str) -> None:
-    assert labels_for(SCENARIO_CONDITIONS[condition_id]) == CONDITIONS[condition_id].context
+    assert labels_for(CONDITIONS[condition_id].look) == CONDITIONS[condition_id].context
 
 
 ALL_CONTEXTS = [
@@ -78,7 +74,7 @@ def test_a_preset_with_overrides_reads_as_its_labels() -> None:
     assert labels_for(conditions) == SceneContext(
         RoadSurface.SNOW, Weather.HEAVY_RAIN, TimeOfDay.NIGHT, IlluminationAssistance.PARTIAL
     )
-    assert conditions_from_mapping({"preset": "C3"}) == SCENARIO_CONDITIONS["C3"]
+    assert conditions_from_mapping({"preset": "C3"}) == CONDITIONS["C3"].look
     with pytest.raises(ConfigError, match="preset: 'Foo'"):
         conditions_from_mapping({"preset": "Foo"})
     with pytest.raises(ConfigError, match="wetness"):

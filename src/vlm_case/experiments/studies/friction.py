@@ -32,16 +32,16 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import SurrogateErrorMode
 from vlm_case.context.labels import RoadSurface
 from vlm_case.experiments.aggregate import Stat
-from vlm_case.experiments.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.experiments.studies.perception import PAPER_LATENCY_S
 from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.experiments.studies.transitions import first_curve
 from vlm_case.loop.log_schema import RunLog
+from vlm_case.scenarios.catalogue import ScenarioSpec, SurfaceChange, paper_spec
+from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.route import Route, load_route
-from vlm_case.sim.scenario import TOWN_SPEEDS_KPH
 
-CONTROLLER = "case-mpc"
+CONTROLLER = METHOD
 BLACK_ICE_FRICTION = 0.15
 BLACK_ICE_BEFORE_CURVE_M = (100.0, 50.0)
 BLACK_ICE_BEFORE_BRAKING_M = 50.0

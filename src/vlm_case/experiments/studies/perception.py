@@ -34,12 +34,13 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
 from vlm_case.experiments.aggregate import cell_metrics
-from vlm_case.experiments.catalogue import ScenarioSpec, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
+from vlm_case.scenarios.catalogue import ScenarioSpec, paper_spec
+from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.lead import LeadProfile, LeadSpec
-from vlm_case.sim.scenario import TOWN_SPEEDS_KPH, ScenarioGroup
+from vlm_case.sim.scenario import ScenarioGroup
 
-CONTROLLER = "case-mpc"
+CONTROLLER = METHOD
 ACCURACIES = (1.0, 0.98, 0.95, 0.9, 0.8, 0.6)
 LATENCIES_S = (0.2, 0.5, 1.0, 2.0, 3.0)
 LATENCY_SWEEP_ACCURACY = 0.9

@@ -31,13 +31,14 @@ import numpy as np
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.labels import RoadSurface
 from vlm_case.experiments.aggregate import Stat
-from vlm_case.experiments.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.loop.log_schema import RunLog
+from vlm_case.scenarios.catalogue import ScenarioSpec, SurfaceChange, paper_spec
+from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.route import Route, load_route
 
-CONTROLLER = "case-mpc"
+CONTROLLER = METHOD
 GRAVITY_MPS2 = 9.81
 CURVE_CURVATURE_1PM = 1.0 / 200.0
 """A stretch whose |curvature| exceeds this (radius under 200 m) counts as a curve."""
@@ -46,8 +47,6 @@ VIEW_RANGE_M = 40.0
 surface is a clear band in the image's lower half from about 40 m (design notes)."""
 DISTANCES_M = (100.0, 50.0, 25.0)
 """Where the surface changes, before the curve's entry."""
-TOWN_SPEEDS_KPH = {"town03": 60.0, "town04": 90.0}
-"""The ego's target speed on each town (the top of its swept speeds)."""
 
 
 class Arm(enum.StrEnum):
@@ -148,7 +147,7 @@ class Transition:
         """The scenario: the paper's no-lead condition with the change before the curve."""
         curve = first_curve(route)
         change_route_m = curve.start_s_m - route.route_start_s_m - self.distance_m
-        spec = paper_spec(self.town, self.direction.condition_id, TOWN_SPEEDS_KPH[self.town])
+        spec = paper_spec(self.town, self.direction.condition_id, max(TOWN_SPEEDS_KPH[self.town]))
         return replace(
             spec,
             scenario_id=self.scenario_id,

@@ -3,18 +3,17 @@
 :class:`CarlaConditions` holds CARLA's ``WeatherParameters`` fields (same names and ranges),
 the snow overlay the paper adds on top of CARLA (CARLA has no snow), whether streetlights are
 on and the ego's own lights. :func:`labels_for` reads the scene-context labels a correct model
-would report for them, and :data:`SCENARIO_CONDITIONS` gives the paper's eleven evaluation
-conditions (``reference/vlm_case_scenarios``) in these terms. The preset values are CARLA
-0.9.16's own (``carla.WeatherParameters.ClearNoon`` etc., MIT licence); ``HeavyFogNoon`` is
-ours, as the paper's scenario files name a ``HeavyFog`` that CARLA does not define.
+would report for them (the project's labelling rule). :data:`PRESETS` are CARLA 0.9.16's own
+values (``carla.WeatherParameters.ClearNoon`` etc., MIT licence); ``HeavyFogNoon`` is ours,
+as the paper's scenario files name a ``HeavyFog`` that CARLA does not define. The paper's
+conditions in these terms are in :mod:`vlm_case.scenarios.paper`.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
 
 from vlm_case.context.labels import (
     IlluminationAssistance,
@@ -23,7 +22,7 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.validation import ConfigError, from_mapping, require_in_range
+from vlm_case.validation import ConfigError, require_in_range
 
 FOG_EXTINCTION_MAX_PER_M = 0.06
 """Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
@@ -121,24 +120,6 @@ PRESETS: dict[str, CarlaConditions] = {
     "HeavyFogNoon": HEAVY_FOG_NOON,
 }
 
-_HIGH, _LOW = VehicleLights.HIGH, VehicleLights.LOW
-
-SCENARIO_CONDITIONS: dict[str, CarlaConditions] = {
-    "N1": CLEAR_NOON,
-    "N2": HARD_RAIN_NOON,
-    "N3": replace(CLEAR_NOON, snow=True),
-    "L1": CLEAR_NOON,
-    "L2": HEAVY_FOG_NOON,
-    "L3": replace(CLEAR_NIGHT, streetlights=True, vehicle_lights=_HIGH),
-    "L4": replace(CLEAR_NIGHT, vehicle_lights=_LOW),
-    "L5": CLEAR_NIGHT,
-    "C1": CLEAR_NOON,
-    "C2": replace(HARD_RAIN_NIGHT, vehicle_lights=_HIGH),
-    "C3": replace(CLEAR_NIGHT, streetlights=True, vehicle_lights=_HIGH, snow=True),
-}
-"""The paper's conditions (its scenario files: weather preset, streetlight, vehicle light,
-snow overlay) as CARLA settings."""
-
 
 def labels_for(conditions: CarlaConditions) -> SceneContext:
     """The scene context a correct model reports for these conditions.
@@ -172,18 +153,3 @@ def labels_for(conditions: CarlaConditions) -> SceneContext:
     else:
         light = IlluminationAssistance.NONE
     return SceneContext(surface, weather, TimeOfDay.DAY if day else TimeOfDay.NIGHT, light)
-
-
-def conditions_from_mapping(data: dict[str, Any]) -> CarlaConditions:
-    """Conditions from a mapping: an optional ``preset`` (a name of :data:`PRESETS` or a
-    condition id of :data:`SCENARIO_CONDITIONS`) overridden by any CarlaConditions fields."""
-    values = dict(data)
-    base = CLEAR_NOON
-    if "preset" in values:
-        name = str(values.pop("preset"))
-        known = {**PRESETS, **SCENARIO_CONDITIONS}
-        if name not in known:
-            raise ConfigError(f"preset: {name!r} is not one of {', '.join(known)}")
-        base = known[name]
-    overrides = from_mapping(CarlaConditions, values)  # strict: names, types and ranges
-    return replace(base, **{key: getattr(overrides, key) for key in values})

@@ -24,16 +24,18 @@ field (``FILE: scenarios[2].lead.speed_kph: must be > 0``).
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from vlm_case.context.conditions import CONDITIONS, get_condition
+from vlm_case.constants import KPH
 from vlm_case.context.labels import RoadSurface
-from vlm_case.experiments.catalogue import RouteSpec, ScenarioSpec, SurfaceChange
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, conditions_from_mapping, labels_for
+from vlm_case.scenarios.catalogue import RouteSpec, ScenarioSpec, SurfaceChange
+from vlm_case.scenarios.paper import CONDITIONS, get_condition
+from vlm_case.sim.camera.weather import CLEAR_NOON, PRESETS, CarlaConditions, labels_for
 from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.route import TOWNS, RouteError, route_csv_text
-from vlm_case.sim.scenario import KPH, ScenarioGroup
+from vlm_case.sim.scenario import ScenarioGroup
 from vlm_case.validation import (
     ConfigError,
     from_mapping,
@@ -133,17 +135,13 @@ def _look(entry: dict[str, Any], where: str) -> tuple[str, Any, Any]:
     if condition_id is None and raw_conditions is None:
         raise ConfigError(f"{where}: give a condition ({', '.join(CONDITIONS)}) or conditions")
     if condition_id is not None:
-        if not isinstance(condition_id, str) or condition_id.upper() not in SCENARIO_CONDITIONS:
+        if not isinstance(condition_id, str) or condition_id.upper() not in CONDITIONS:
             raise ConfigError(
                 f"{where}.condition: {condition_id!r} is not one of {', '.join(CONDITIONS)}"
             )
         condition = get_condition(condition_id)
         if raw_conditions is None:
-            return (
-                condition.condition_id,
-                condition.context,
-                SCENARIO_CONDITIONS[condition.condition_id],
-            )
+            return condition.condition_id, condition.context, condition.look
     if not isinstance(raw_conditions, dict):
         raise ConfigError(f"{where}.conditions: expected a mapping")
     values = dict(raw_conditions)
@@ -253,3 +251,19 @@ def _surfaces(value: Any, where: str) -> tuple[SurfaceChange, ...]:
     if starts != sorted(starts) or len(set(starts)) != len(starts):
         raise ConfigError(f"{where}: from_m must strictly increase")
     return tuple(changes)
+
+
+def conditions_from_mapping(data: dict[str, Any]) -> CarlaConditions:
+    """Camera conditions from a mapping: an optional ``preset`` (a name of CARLA's
+    :data:`~vlm_case.sim.camera.weather.PRESETS` or one of the paper's condition ids)
+    overridden by any :class:`~vlm_case.sim.camera.weather.CarlaConditions` fields."""
+    values = dict(data)
+    base = CLEAR_NOON
+    if "preset" in values:
+        name = str(values.pop("preset"))
+        known = {**PRESETS, **{c.condition_id: c.look for c in CONDITIONS.values()}}
+        if name not in known:
+            raise ConfigError(f"preset: {name!r} is not one of {', '.join(known)}")
+        base = known[name]
+    overrides = from_mapping(CarlaConditions, values)  # strict: names, types and ranges
+    return replace(base, **{key: getattr(overrides, key) for key in values})

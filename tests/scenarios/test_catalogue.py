@@ -10,20 +10,21 @@ from dataclasses import replace
 import pytest
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.constants import KPH
 from vlm_case.context.labels import RoadSurface
-from vlm_case.experiments.catalogue import (
-    PAPER_SEEDS,
-    Group,
+from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
+from vlm_case.scenarios.catalogue import (
     RouteSpec,
     SurfaceChange,
     group_plan,
     paper_catalogue,
+    paper_scenario,
     paper_spec,
 )
-from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
+from vlm_case.scenarios.paper import PAPER_SEEDS, Group
 from vlm_case.sim.config import RoadConfig
 from vlm_case.sim.lead import LeadProfile
-from vlm_case.sim.scenario import KPH, ScenarioGroup, make_scenario
+from vlm_case.sim.scenario import ScenarioGroup
 from vlm_case.validation import ConfigError, InvalidInputError
 
 
@@ -56,7 +57,7 @@ def test_the_papers_66_scenarios() -> None:
 def test_a_paper_spec_builds_the_scenario_the_simulator_knows() -> None:
     for town, condition, speed in (("town03", "N3", 50.0), ("town04", "C2", 80.0)):
         scenario, route = paper_spec(town, condition, speed).build(RoadConfig())
-        expected = make_scenario(town, condition, speed)
+        expected = paper_scenario(town, condition, speed)
         assert scenario.scenario_id == expected.scenario_id
         assert scenario.context == expected.context
         assert scenario.lead == expected.lead
@@ -86,7 +87,7 @@ def test_group_plans_are_the_papers_tables() -> None:
     counts = {group: len(plan_group(group, None, PAPER_SEEDS, config)) for group in Group}
     assert counts[Group.NO_LEAD] == 18 * 3 * 3
     assert counts[Group.CONSTANT_LEAD] == 30 * 4 * 3
-    assert counts[Group.LEAD_BRAKE] == 18 * 4 * 3
+    assert counts[Group.LEAD_BRAKING] == 18 * 4 * 3
     assert counts[Group.ABLATION] == 18 * 4 * 3
     # Tables 2 and 5 share Fixed-Envelope and CASE runs; "all" runs each once.
     assert counts[Group.ALL] == 162 + 360 + 18 * 6 * 3
@@ -133,7 +134,7 @@ def test_a_run_key_digests_everything_that_decides_the_run() -> None:
 def test_a_run_key_is_the_same_in_another_process() -> None:
     code = (
         "from vlm_case.config import VlmCaseConfig\n"
-        "from vlm_case.experiments.catalogue import paper_spec\n"
+        "from vlm_case.scenarios.catalogue import paper_spec\n"
         "from vlm_case.experiments.runs import plan_runs\n"
         "print(plan_runs([paper_spec('town03', 'C3', 40.0)], ('case-mpc',), (1,), "
         "VlmCaseConfig())[0].key)\n"

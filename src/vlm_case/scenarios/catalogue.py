@@ -3,66 +3,40 @@
 A :class:`ScenarioSpec` is a value that says everything about a scenario (its course, true
 conditions, speeds, lead and surfaces along the way) and builds the simulator's
 :class:`~vlm_case.sim.scenario.Scenario` and :class:`~vlm_case.sim.route.Route` from it. The
-paper's groups (SPEC §6) are :func:`paper_catalogue`; user-defined scenarios come from YAML
-(:mod:`vlm_case.experiments.scenario_file`). A route other than a shipped town's travels as
-its CSV text, so a spec is self-contained: a worker on another machine needs no file of ours.
+paper's groups (:mod:`vlm_case.scenarios.paper`) are :func:`paper_catalogue`; user-defined
+scenarios come from YAML (:mod:`vlm_case.scenarios.scenario_file`). A route other than a
+shipped town's travels as its CSV text, so a spec is self-contained: a worker on another
+machine needs no file of ours.
 """
 
 from __future__ import annotations
 
-import enum
 import hashlib
 from dataclasses import dataclass, field, replace
 
-from vlm_case.context.conditions import get_condition
+from vlm_case.constants import KPH
 from vlm_case.context.labels import RoadSurface, SceneContext
-from vlm_case.sim.camera.weather import SCENARIO_CONDITIONS, CarlaConditions
+from vlm_case.scenarios.paper import (
+    EGO_TARGET_WITH_LEAD_KPH,
+    GROUP_CONDITIONS,
+    GROUP_CONTROLLERS,
+    TOWN_SPEEDS_KPH,
+    Group,
+    get_condition,
+)
+from vlm_case.sim.camera.weather import CarlaConditions
 from vlm_case.sim.config import RoadConfig
 from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.route import TOWNS, Route, load_route, read_route_csv, route_from_samples
-from vlm_case.sim.scenario import (
-    EGO_TARGET_WITH_LEAD_KPH,
-    KPH,
-    TOWN_SPEEDS_KPH,
-    Scenario,
-    ScenarioGroup,
-)
+from vlm_case.sim.scenario import Scenario, ScenarioGroup
 from vlm_case.sim.surfaces import SurfaceProfile
-from vlm_case.validation import ConfigError, require_finite, require_in_range, require_positive
-
-
-class Group(enum.StrEnum):
-    """The groups a sweep can select (the paper's three, its ablation, or all of them)."""
-
-    NO_LEAD = "no_lead"
-    CONSTANT_LEAD = "constant_lead"
-    LEAD_BRAKE = "lead_brake"
-    ABLATION = "ablation"
-    ALL = "all"
-
-
-PAPER_CONDITIONS: dict[ScenarioGroup, tuple[str, ...]] = {
-    ScenarioGroup.NO_LEAD: ("N1", "N2", "N3"),
-    ScenarioGroup.CONSTANT_LEAD: ("L1", "L2", "L3", "L4", "L5"),
-    ScenarioGroup.LEAD_BRAKING: ("C1", "C2", "C3"),
-}
-"""The conditions of each of the paper's groups."""
-
-GROUP_CONTROLLERS: dict[Group, tuple[str, ...]] = {
-    Group.NO_LEAD: ("base-mpc", "fixed-envelope-mpc", "case-mpc"),
-    Group.CONSTANT_LEAD: ("base-mpc", "vlm-mpc", "fixed-envelope-mpc", "case-mpc"),
-    Group.LEAD_BRAKE: ("base-mpc", "vlm-mpc", "fixed-envelope-mpc", "case-mpc"),
-    Group.ABLATION: (
-        "fixed-envelope-mpc",
-        "visibility-only-mpc",
-        "friction-only-mpc",
-        "case-mpc",
-    ),
-}
-"""The controllers each group is run with in the paper's tables (Tables 2-5)."""
-
-PAPER_SEEDS = (0, 1, 2)
-"""The three runs of each scenario."""
+from vlm_case.validation import (
+    ConfigError,
+    InvalidInputError,
+    require_finite,
+    require_in_range,
+    require_positive,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,30 +159,54 @@ class ScenarioSpec:
 
 
 def paper_spec(town: str, condition_id: str, speed_kph: float) -> ScenarioSpec:
-    """One of the paper's scenarios: ``speed_kph`` is the ego target (N) or lead speed (L, C)."""
-    condition = get_condition(condition_id)
-    group = next(g for g, ids in PAPER_CONDITIONS.items() if condition.condition_id in ids)
+    """One of the paper's scenarios: ``speed_kph`` is the ego target (N) or lead speed (L, C).
+
+    Any speed may be asked for (the paper sweeps :data:`~.paper.TOWN_SPEEDS_KPH`).
+
+    Raises:
+        InvalidInputError: an unknown town or condition, or a speed that is not > 0.
+    """
+    key = town.lower() if isinstance(town, str) else town
+    if key not in TOWN_SPEEDS_KPH:
+        raise InvalidInputError(f"unknown town {town!r}; known: {', '.join(TOWN_SPEEDS_KPH)}")
+    try:
+        condition = get_condition(condition_id)
+    except ValueError as error:
+        raise InvalidInputError(str(error)) from None
+    if not speed_kph > 0.0:
+        raise InvalidInputError(f"speed_kph: must be > 0, got {speed_kph!r}")
     lead = None
     target_kph = speed_kph
-    if group is not ScenarioGroup.NO_LEAD:
+    if condition.group is not ScenarioGroup.NO_LEAD:
         profile = (
             LeadProfile.BRAKE_TO_STOP
-            if group is ScenarioGroup.LEAD_BRAKING
+            if condition.group is ScenarioGroup.LEAD_BRAKING
             else LeadProfile.CONSTANT_SPEED
         )
         lead = LeadSpec(profile=profile, speed_mps=speed_kph * KPH)
-        target_kph = EGO_TARGET_WITH_LEAD_KPH[town]
+        target_kph = EGO_TARGET_WITH_LEAD_KPH[key]
     return ScenarioSpec(
-        scenario_id=f"{town}-{condition.condition_id}-{round(speed_kph)}",
-        group=group,
+        scenario_id=f"{key}-{condition.condition_id}-{round(speed_kph)}",
+        group=condition.group,
         condition_id=condition.condition_id,
-        route=RouteSpec(town),
+        route=RouteSpec(key),
         context=condition.context,
-        conditions=SCENARIO_CONDITIONS[condition.condition_id],
+        conditions=condition.look,
         target_speed_mps=target_kph * KPH,
         lead=lead,
         swept_speed_kph=speed_kph,
     )
+
+
+def paper_scenario(
+    town: str, condition_id: str, speed_kph: float, road: RoadConfig | None = None
+) -> Scenario:
+    """The simulator's scenario of :func:`paper_spec` (on the world's ``road``, the default
+    friction table if omitted); its course is ``load_route(town)``."""
+    scenario, _ = paper_spec(town, condition_id, speed_kph).build(
+        road if road is not None else RoadConfig()
+    )
+    return scenario
 
 
 def paper_catalogue(groups: tuple[ScenarioGroup, ...] = tuple(ScenarioGroup)) -> list[ScenarioSpec]:
@@ -217,7 +215,7 @@ def paper_catalogue(groups: tuple[ScenarioGroup, ...] = tuple(ScenarioGroup)) ->
     return [
         paper_spec(town, condition, speed)
         for group in groups
-        for condition in PAPER_CONDITIONS[group]
+        for condition in GROUP_CONDITIONS[group]
         for town, speeds in TOWN_SPEEDS_KPH.items()
         for speed in speeds
     ]
@@ -230,20 +228,14 @@ def group_plan(group: Group) -> dict[ScenarioGroup, tuple[str, ...]]:
     with its four, lead braking with the four of Table 2 and the two ablation variants.
     """
     if group is Group.ALL:
-        braking = GROUP_CONTROLLERS[Group.LEAD_BRAKE] + tuple(
+        braking = GROUP_CONTROLLERS[Group.LEAD_BRAKING] + tuple(
             name
             for name in GROUP_CONTROLLERS[Group.ABLATION]
-            if name not in GROUP_CONTROLLERS[Group.LEAD_BRAKE]
+            if name not in GROUP_CONTROLLERS[Group.LEAD_BRAKING]
         )
         return {
             ScenarioGroup.NO_LEAD: GROUP_CONTROLLERS[Group.NO_LEAD],
             ScenarioGroup.CONSTANT_LEAD: GROUP_CONTROLLERS[Group.CONSTANT_LEAD],
             ScenarioGroup.LEAD_BRAKING: braking,
         }
-    scenario_group = {
-        Group.NO_LEAD: ScenarioGroup.NO_LEAD,
-        Group.CONSTANT_LEAD: ScenarioGroup.CONSTANT_LEAD,
-        Group.LEAD_BRAKE: ScenarioGroup.LEAD_BRAKING,
-        Group.ABLATION: ScenarioGroup.LEAD_BRAKING,
-    }[group]
-    return {scenario_group: GROUP_CONTROLLERS[group]}
+    return {group.scenario_group: GROUP_CONTROLLERS[group]}

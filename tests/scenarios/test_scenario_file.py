@@ -7,10 +7,11 @@ from pathlib import Path
 import pytest
 
 from vlm_case.cli.main import main
+from vlm_case.constants import KPH
 from vlm_case.context.labels import RoadSurface, TimeOfDay, Weather
-from vlm_case.experiments.scenario_file import load_scenarios
+from vlm_case.scenarios.scenario_file import load_scenarios
 from vlm_case.sim.lead import LeadBrakeModel, LeadProfile
-from vlm_case.sim.scenario import KPH, ScenarioGroup
+from vlm_case.sim.scenario import ScenarioGroup
 from vlm_case.validation import ConfigError
 
 
