@@ -24,7 +24,7 @@ from vlm_case.experiments.studies.report_section import study_sections, write_se
 
 
 def test_the_full_plan_sweeps_every_mode_level_and_safeguard() -> None:
-    planned = plan_study(VlmCaseConfig(), (0,))
+    planned = plan_study(VlmCaseConfig(), (0,), quick=False)
     keys = {item.run.key for item in planned}
     assert len(keys) >= 500  # the target size
     for item in planned:

@@ -150,7 +150,14 @@ def case_scenarios(case: Case, quick: bool) -> list[tuple[str, ScenarioSpec]]:
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """A run of the study with its case, scenario group and arm."""
+    """A run of the study with its case, scenario group and arm.
+
+    Attributes:
+        case: what is wrong with the context (snow read as dry, black ice).
+        group: the scenario group the run is reported in.
+        arm: the context the run reads and whether the friction estimate is on.
+        run: what is driven.
+    """
 
     case: Case
     group: str
@@ -158,9 +165,7 @@ class PlannedRun:
     run: RunSpec
 
 
-def plan_study(
-    base: VlmCaseConfig, seeds: tuple[int, ...], *, quick: bool = False
-) -> list[PlannedRun]:
+def plan_study(config: VlmCaseConfig, seeds: tuple[int, ...], quick: bool) -> list[PlannedRun]:
     """Every run: each case's scenarios x its arms x seeds (``quick``: Town03, snow read as
     dry on N3 at 60 km/h with and without the estimate, and black ice 50 m before the
     curve with the estimate; 3 runs per seed)."""
@@ -174,7 +179,7 @@ def plan_study(
             )
         for group, spec in case_scenarios(case, quick):
             for arm in arms:
-                for run in plan_runs([spec], (CONTROLLER,), seeds, arm.config(base, case)):
+                for run in plan_runs([spec], (CONTROLLER,), seeds, arm.config(config, case)):
                     planned.append(PlannedRun(case, group, arm, run))
     return planned
 
@@ -264,7 +269,7 @@ class ArmResult:
         }
 
 
-def summarise(measures: list[RunMeasures]) -> list[ArmResult]:
+def summarise_arms(measures: list[RunMeasures]) -> list[ArmResult]:
     """Per (case, scenario group, arm), in plan order."""
     groups: dict[tuple[Case, str, Arm], list[RunMeasures]] = defaultdict(list)
     for item in measures:

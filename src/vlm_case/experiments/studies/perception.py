@@ -35,6 +35,7 @@ from vlm_case.context.backends.config import SURROGATE_ACCURACY_FIELDS, Surrogat
 from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
 from vlm_case.experiments.aggregate import cell_metrics
 from vlm_case.experiments.runs import RunSpec, plan_runs
+from vlm_case.loop.log_schema import RunLog
 from vlm_case.scenarios.catalogue import ScenarioSpec, paper_spec
 from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.lead import LeadProfile, LeadSpec
@@ -149,16 +150,20 @@ class PerceptionCell:
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """A run of the study with the cell and scenario set it belongs to."""
+    """A run of the study with the cell and scenario set it belongs to.
+
+    Attributes:
+        cell: the surrogate's accuracy, error mode and latency, and the safeguard.
+        scenario_set: the set the run counts in (a run may be planned for two).
+        run: what is driven.
+    """
 
     cell: PerceptionCell
     scenario_set: str
     run: RunSpec
 
 
-def plan_study(
-    base: VlmCaseConfig, seeds: tuple[int, ...], *, quick: bool = False
-) -> list[PlannedRun]:
+def plan_study(config: VlmCaseConfig, seeds: tuple[int, ...], quick: bool) -> list[PlannedRun]:
     """Every run of the study (see the module's sweeps)."""
     sets = scenario_sets(quick)
     accuracies = (1.0, 0.6) if quick else ACCURACIES
@@ -189,7 +194,7 @@ def plan_study(
             cells.append((cell, latency_sets))
     planned: dict[tuple[PerceptionCell, str, str], PlannedRun] = {}
     for cell, names in cells:
-        config = cell.config(base)
+        config = cell.config(config)
         for name in names:
             for run in plan_runs(sets[name], (CONTROLLER,), seeds, config):
                 planned.setdefault((cell, name, run.key), PlannedRun(cell, name, run))
@@ -319,3 +324,31 @@ def tolerances(results: list[CellResult]) -> list[Tolerance]:
         failing = [level.cell.accuracy for level in levels if level.successes < level.runs]
         out.append(Tolerance(mode, safeguard, name, holds_to, max(failing) if failing else None))
     return out
+
+
+@dataclass(frozen=True)
+class PerceptionRun:
+    """A stored run of the study: its planned item and its record."""
+
+    planned: PlannedRun
+    record: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class PerceptionFindings:
+    """Each (cell, scenario set)'s outcome, and where failures begin."""
+
+    cells: list[CellResult]
+    tolerances: list[Tolerance]
+
+
+def measure_run(item: PlannedRun, record: dict[str, Any], log: RunLog) -> PerceptionRun:
+    """What the study reads of a run: its record (the log is not needed)."""
+    del log
+    return PerceptionRun(item, record)
+
+
+def summarise_runs(measures: list[PerceptionRun]) -> PerceptionFindings:
+    """The cells' outcomes and the tolerances from the stored runs."""
+    cells = analyse([m.planned for m in measures], [m.record for m in measures])
+    return PerceptionFindings(cells, tolerances(cells))

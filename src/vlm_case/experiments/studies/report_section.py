@@ -7,7 +7,7 @@ import csv
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +57,27 @@ def rounded(value: float, digits: int = 1) -> float | None:
 def formatted(value: float, digits: int) -> str:
     """A measure for a markdown table cell: fixed digits, or ``-`` when not finite."""
     return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def paragraph(text: str) -> str:
+    """``text`` as one markdown paragraph: its lines joined, single-spaced."""
+    return " ".join(text.split())
+
+
+def study_section(title: str, intro: str, *blocks: list[str]) -> str:
+    """A study's REPORT section: its title, its opening paragraph, then each block of lines
+    (findings, tables, sub-sections), a blank line after each."""
+    lines = [f"## {title}", "", paragraph(intro), ""]
+    for block in blocks:
+        lines += [*block, ""]
+    return "\n".join(lines)
+
+
+def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[object]]) -> list[str]:
+    """A markdown table's lines: the header, the rule, and a line per row of cells."""
+    lines = ["| " + " | ".join(headers) + " |", "| " + " | ".join("---" for _ in headers) + " |"]
+    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+    return lines
 
 
 def write_rows_csv(rows: list[dict[str, Any]], path: Path) -> Path:

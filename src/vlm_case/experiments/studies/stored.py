@@ -1,11 +1,10 @@
-"""A study's runs swept into its store and read back (records and per-step logs), and
-what a study of per-run measures returns."""
+"""A study's runs swept into its store and read back (records, and per-step logs)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Generic, TypeVar
+from typing import Any
 
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec
@@ -31,30 +30,15 @@ def sweep_and_read(
     workers: int,
     address: str | None,
     progress: bool | None,
+    logs: bool = True,
 ) -> StoredRuns:
-    """Run what the store lacks of ``runs``, then read every stored record and log."""
+    """Run what the store lacks of ``runs``, then read every stored record (and, with
+    ``logs``, every stored log)."""
     summary = run_sweep(
         runs, store_path, executor=executor, workers=workers, address=address, progress=progress
     )
     keys = {run.key for run in runs}
     with ResultStore(store_path, read_only=True) as store:
         records = {record["key"]: record for record in store.records(keys)}
-        logs = {key: store.log(key) for key in records}
-    return StoredRuns(summary, records, logs)
-
-
-MeasureT = TypeVar("MeasureT")
-ResultT = TypeVar("ResultT")
-
-
-@dataclass(frozen=True)
-class StudyResult(Generic[MeasureT, ResultT]):
-    """What a study wrote: its runs' measures, their summary rows, and its files."""
-
-    out: Path
-    runs: int
-    sweep: SweepSummary
-    measures: list[MeasureT]
-    results: list[ResultT]
-    files: list[Path]
-    wall_s: float
+        read = {key: store.log(key) for key in records} if logs else {}
+    return StoredRuns(summary, records, read)

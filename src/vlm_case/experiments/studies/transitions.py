@@ -157,16 +157,20 @@ class Transition:
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """A run of the study with its transition and arm."""
+    """A run of the study with its transition and arm.
+
+    Attributes:
+        transition: the town, the direction of the change and its distance before the curve.
+        arm: where the context comes from.
+        run: what is driven.
+    """
 
     transition: Transition
     arm: Arm
     run: RunSpec
 
 
-def plan_study(
-    base: VlmCaseConfig, seeds: tuple[int, ...], *, quick: bool = False
-) -> list[PlannedRun]:
+def plan_study(config: VlmCaseConfig, seeds: tuple[int, ...], quick: bool) -> list[PlannedRun]:
     """Every run: towns x directions x distances x arms x seeds (``quick``: Town03 dry to
     snow 50 m before the curve with the camera and the wheels, 2 runs per seed)."""
     towns = ("town03",) if quick else tuple(TOWN_SPEEDS_KPH)
@@ -181,7 +185,7 @@ def plan_study(
                 transition = Transition(town, direction, distance)
                 spec = transition.spec(route)
                 for arm in arms:
-                    for run in plan_runs([spec], (CONTROLLER,), seeds, arm.config(base)):
+                    for run in plan_runs([spec], (CONTROLLER,), seeds, arm.config(config)):
                         planned.append(PlannedRun(transition, arm, run))
     return planned
 
@@ -320,7 +324,7 @@ MEAN_FIELDS = (
 )
 
 
-def summarise(measures: list[RunMeasures]) -> list[CaseResult]:
+def summarise_cases(measures: list[RunMeasures]) -> list[CaseResult]:
     """Per (transition, arm), in plan order: successes, outcomes and the mean measures
     (each over the runs where it is finite)."""
     groups: dict[tuple[Transition, Arm], list[RunMeasures]] = defaultdict(list)
