@@ -20,12 +20,12 @@ from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
+from vlm_case.analysis.tables import TABLES, build_table, to_markdown
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.config import BACKEND_NAMES
 from vlm_case.experiments.runs import plan_runs
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
-from vlm_case.experiments.tables import TABLES, build_table, to_markdown
 from vlm_case.scenarios.catalogue import ScenarioSpec, paper_catalogue
 from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.scenario import ScenarioGroup

@@ -15,9 +15,15 @@ above; every top-level module and package of ``vlm_case`` must be placed here):
 6. ``config``: the configuration tree, assembled from every package's ``config`` module;
 7. ``episode``: one run composed from the tree, driven, stored (and the Gymnasium env);
 8. ``dataset``: the rendered scene-context dataset;
-9. ``experiments`` (with its studies) and ``perception`` (training and evaluating readers);
-10. ``analysis``: plots of stored runs;
-11. ``cli``, then the package's entry points.
+9. ``experiments`` (runs, sweeps, executors, the result store) and ``perception`` (training
+   and evaluating readers);
+10. ``analysis``: what stored results show (metrics over runs, the paper's tables and
+    figures, the report, the reproduction, plots of a run);
+11. ``experiments.studies``: the studies beyond the paper (sweeps and their analyses);
+12. ``cli``, then the package's entry points.
+
+A sub-package listed on its own (``experiments.studies``) takes its own layer; every other
+module takes its top-level package's.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ LAYER_ORDER: tuple[tuple[str, ...], ...] = (
     ("dataset",),
     ("experiments", "perception"),
     ("analysis",),
+    ("experiments.studies",),
     ("cli",),
     ("__main__", "__init__"),
 )
@@ -109,9 +116,14 @@ def _graph() -> dict[str, set[str]]:
 
 
 def _layer(module: str) -> int:
-    head = module.split(".")[1] if "." in module else "__init__"
-    assert head in LAYERS, f"vlm_case.{head} has no layer in LAYER_ORDER; add it"
-    return LAYERS[head]
+    """The layer of a module: its longest listed prefix below ``vlm_case`` (``__init__`` for
+    the package itself)."""
+    parts = module.split(".")[1:] or ["__init__"]
+    for end in range(len(parts), 0, -1):
+        prefix = ".".join(parts[:end])
+        if prefix in LAYERS:
+            return LAYERS[prefix]
+    raise AssertionError(f"vlm_case.{parts[0]} has no layer in LAYER_ORDER; add it")
 
 
 def _circles(graph: dict[str, set[str]]) -> list[list[str]]:

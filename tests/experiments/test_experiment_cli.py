@@ -8,12 +8,12 @@ from typing import Any
 
 import pytest
 
+from vlm_case.analysis import reproduce as reproduce_module
+from vlm_case.analysis.sections import write_section
 from vlm_case.cli.main import main
 from vlm_case.config import VlmCaseConfig
-from vlm_case.experiments import reproduce as reproduce_module
 from vlm_case.experiments.runs import RunSpec, plan_runs, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
-from vlm_case.experiments.studies.report_section import write_section
 from vlm_case.scenarios.catalogue import paper_spec
 from vlm_case.scenarios.scenario_file import load_scenarios
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from vlm_case.analysis.sections import study_sections, write_section
 from vlm_case.cli.main import main
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import SurrogateErrorMode
@@ -20,7 +21,6 @@ from vlm_case.experiments.studies.perception import (
     tolerances,
     wilson_interval,
 )
-from vlm_case.experiments.studies.report_section import study_sections, write_section
 
 
 def test_the_full_plan_sweeps_every_mode_level_and_safeguard() -> None:

@@ -11,18 +11,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 
+from vlm_case.analysis.plotting import pyplot
 from vlm_case.episode.storage import StoredRun
 
 
 def plot_run(run: StoredRun, out_path: Path) -> Path:
     """Draw a run to a PNG file and return its path."""
+    plt = pyplot()
     log = run.log
     summary = run.summary
     s = log["s_m"]

@@ -207,7 +207,7 @@ def select_records(store: ResultStore, context: str | None) -> list[dict[str, An
 
 def tables_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Write Tables 2-5 (alone and beside the paper) from a store."""
-    from vlm_case.experiments.tables import to_markdown, write_tables
+    from vlm_case.analysis.tables import to_markdown, write_tables
 
     del config
     with ResultStore(args.store, read_only=True) as store:
@@ -227,7 +227,7 @@ def tables_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
 
 def figures_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw Figures 5-8 from a store."""
-    from vlm_case.experiments.figures import write_figures
+    from vlm_case.analysis.figures import write_figures
 
     with ResultStore(args.store, read_only=True) as store:
         records = select_records(store, args.context)

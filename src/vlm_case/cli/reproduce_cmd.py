@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def reproduce_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Run, tabulate, draw and report (a rerun resumes from DIR/store)."""
-    from vlm_case.experiments.reproduce import reproduce
+    from vlm_case.analysis.reproduce import reproduce
 
     check_executor(args.executor, args.workers, args.address)
     resolved = sweep_config(config, args.context, None)

@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 
+from vlm_case.analysis.aggregate import Stat
+from vlm_case.analysis.sections import rounded
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import SurrogateErrorMode
 from vlm_case.context.labels import RoadSurface
-from vlm_case.experiments.aggregate import Stat
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.experiments.studies.perception import PAPER_LATENCY_S
-from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.experiments.studies.transitions import first_curve
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.scenarios.catalogue import ScenarioSpec, SurfaceChange, paper_spec

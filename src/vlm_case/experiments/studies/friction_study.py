@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vlm_case.experiments.figures import pyplot, save_figure
+from vlm_case.analysis.plotting import pyplot, save_figure
+from vlm_case.analysis.sections import formatted, markdown_table
 from vlm_case.experiments.studies.friction import (
     BLACK_ICE_FRICTION,
     Arm,
@@ -18,7 +19,6 @@ from vlm_case.experiments.studies.friction import (
     summarise_arms,
 )
 from vlm_case.experiments.studies.protocol import StudyData, finding_rows, run_and_finding_tables
-from vlm_case.experiments.studies.report_section import formatted, markdown_table
 
 NEEDS_LOGS = True  # the loop's mu along the slippery road
 

@@ -30,10 +30,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from vlm_case.analysis.aggregate import cell_metrics
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
-from vlm_case.experiments.aggregate import cell_metrics
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.scenarios.catalogue import ScenarioSpec, paper_spec

@@ -7,7 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from vlm_case.experiments.figures import pyplot, save_figure
+from vlm_case.analysis.plotting import pyplot, save_figure
+from vlm_case.analysis.sections import markdown_table
 from vlm_case.experiments.studies.perception import (
     CellResult,
     PerceptionFindings,
@@ -17,7 +18,6 @@ from vlm_case.experiments.studies.perception import (
     summarise_runs,
 )
 from vlm_case.experiments.studies.protocol import StudyData
-from vlm_case.experiments.studies.report_section import markdown_table
 
 NEEDS_LOGS = False  # the records alone
 

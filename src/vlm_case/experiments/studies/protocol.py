@@ -25,14 +25,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from vlm_case.config import VlmCaseConfig
-from vlm_case.experiments.executors import ExecutorKind
-from vlm_case.experiments.runs import RunSpec
-from vlm_case.experiments.studies.report_section import (
+from vlm_case.analysis.sections import (
     figure_links,
     study_section,
     write_study_outputs,
 )
+from vlm_case.config import VlmCaseConfig
+from vlm_case.experiments.executors import ExecutorKind
+from vlm_case.experiments.runs import RunSpec
 from vlm_case.experiments.studies.stored import sweep_and_read
 from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.loop.log_schema import RunLog

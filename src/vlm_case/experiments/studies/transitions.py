@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from vlm_case.analysis.aggregate import Stat
+from vlm_case.analysis.sections import rounded
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.labels import RoadSurface
-from vlm_case.experiments.aggregate import Stat
 from vlm_case.experiments.runs import RunSpec, plan_runs
-from vlm_case.experiments.studies.report_section import rounded
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.scenarios.catalogue import ScenarioSpec, SurfaceChange, paper_spec
 from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from vlm_case.experiments.figures import pyplot, save_figure
+from vlm_case.analysis.plotting import pyplot, save_figure
+from vlm_case.analysis.sections import formatted, markdown_table
 from vlm_case.experiments.studies.protocol import StudyData, finding_rows, run_and_finding_tables
-from vlm_case.experiments.studies.report_section import formatted, markdown_table
 from vlm_case.experiments.studies.transitions import (
     VIEW_RANGE_M,
     Arm,

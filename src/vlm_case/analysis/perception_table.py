@@ -13,7 +13,7 @@ import io
 from dataclasses import dataclass
 from pathlib import Path
 
-from vlm_case.experiments.tables import published_csv
+from vlm_case.analysis.tables import published_csv
 
 HELD_OUT_SEED = 7
 HELD_OUT_SPAN = (0.7, 1.0)

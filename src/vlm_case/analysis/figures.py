@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from vlm_case.analysis.plotting import pyplot, save_figure
+from vlm_case.analysis.tables import CONDITION_LABELS
 from vlm_case.experiments.store import ResultStore
-from vlm_case.experiments.tables import CONDITION_LABELS
 from vlm_case.scenarios.paper import CONTROLLER_LABELS, GROUP_CONTROLLERS, TOWN_SPEEDS_KPH, Group
 
 OUTCOME_COLOURS = {
@@ -41,25 +42,6 @@ CONTROLLER_COLOURS = {
     "friction-only-mpc": "#f4a582",
     "case-mpc": "#1b7837",
 }
-
-
-def pyplot() -> Any:
-    """matplotlib's pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save_figure(figure: Any, directory: Path, name: str) -> list[Path]:
-    """Write ``name``.png (150 dpi) and .pdf into ``directory`` and close the figure."""
-    paths = [directory / f"{name}.png", directory / f"{name}.pdf"]
-    figure.savefig(paths[0], dpi=150)
-    figure.savefig(paths[1])
-    pyplot().close(figure)
-    return paths
 
 
 def _find(

@@ -20,18 +20,18 @@ from pathlib import Path
 from typing import Any
 
 from vlm_case import __version__
-from vlm_case.config import VlmCaseConfig, dump_config
-from vlm_case.experiments.aggregate import LANE_KEEPING_FAILURES, by_cell
-from vlm_case.experiments.perception_table import PerceptionRow, table1_markdown
-from vlm_case.experiments.studies.report_section import study_sections
-from vlm_case.experiments.sweep import SweepSummary
-from vlm_case.experiments.tables import (
+from vlm_case.analysis.aggregate import LANE_KEEPING_FAILURES, by_cell
+from vlm_case.analysis.perception_table import PerceptionRow, table1_markdown
+from vlm_case.analysis.sections import study_sections
+from vlm_case.analysis.tables import (
     CONDITION_LABELS,
     MARK,
     Table,
     TableRow,
     to_markdown,
 )
+from vlm_case.config import VlmCaseConfig, dump_config
+from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.scenarios.paper import CLAIMS, CONTROLLER_LABELS, Claim, ClaimKind
 
 

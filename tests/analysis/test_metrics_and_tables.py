@@ -9,10 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from vlm_case.envelope.config import EnvelopeConfig
-from vlm_case.envelope.lateral import clearances_m
-from vlm_case.experiments.aggregate import Stat, cell_metrics
-from vlm_case.experiments.tables import (
+from vlm_case.analysis.aggregate import Stat, cell_metrics
+from vlm_case.analysis.tables import (
     MARK,
     TABLES,
     build_table,
@@ -21,6 +19,8 @@ from vlm_case.experiments.tables import (
     to_latex,
     to_markdown,
 )
+from vlm_case.envelope.config import EnvelopeConfig
+from vlm_case.envelope.lateral import clearances_m
 from vlm_case.loop.metrics import compute_metrics, time_to_collision_s
 
 

@@ -3,7 +3,7 @@
 Each table is a :class:`TableSpec`: its conditions, its controllers and its metric columns,
 as the paper prints them. :func:`build_table` fills one from run summaries; the writers
 render it as CSV, Markdown and LaTeX (booktabs), with or without the published values
-(``experiments/data/``, shipped with attribution).
+(``analysis/data/``, shipped with attribution).
 
 A cell differs from the paper (marked ``†``) when:
 
@@ -27,7 +27,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from vlm_case.experiments.aggregate import CellMetrics, Stat, by_cell
+from vlm_case.analysis.aggregate import CellMetrics, Stat, by_cell
 from vlm_case.scenarios.paper import (
     CONDITIONS,
     CONTROLLER_LABELS,
@@ -182,10 +182,8 @@ def _parse_published(text: str) -> Value:
 
 
 def published_csv(name: str) -> str:
-    """The text of one of the paper's result tables shipped in ``experiments/data``."""
-    return (
-        resources.files("vlm_case.experiments").joinpath("data", name).read_text(encoding="utf-8")
-    )
+    """The text of one of the paper's result tables shipped in ``analysis/data``."""
+    return resources.files("vlm_case.analysis").joinpath("data", name).read_text(encoding="utf-8")
 
 
 def published_values(spec: TableSpec) -> dict[tuple[str, str], dict[str, Value]]:

@@ -18,19 +18,19 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from vlm_case.config import VlmCaseConfig
-from vlm_case.experiments.executors import ExecutorKind
-from vlm_case.experiments.figures import write_figures
-from vlm_case.experiments.perception_table import (
+from vlm_case.analysis.figures import write_figures
+from vlm_case.analysis.perception_table import (
     classifier_row,
     published_rows,
     write_table1,
 )
-from vlm_case.experiments.report import ReproduceResult, write_report
+from vlm_case.analysis.report import ReproduceResult, write_report
+from vlm_case.analysis.tables import write_tables
+from vlm_case.config import VlmCaseConfig
+from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
-from vlm_case.experiments.tables import write_tables
 from vlm_case.scenarios.catalogue import paper_spec
 from vlm_case.scenarios.paper import GROUP_CONTROLLERS, PAPER_SEEDS, TOWN_SPEEDS_KPH, Group
 from vlm_case.validation import UnavailableError
