@@ -10,7 +10,7 @@ help:
 	@echo "test      run the test suite"
 	@echo "lint      ruff check, ruff format --check, mypy"
 	@echo "smoke     the demo end to end"
-	@echo "bench     run the benchmarks (they print their figures)"
+	@echo "bench     run every benchmark (they print their figures; VLM_MODEL=... adds bench_vlm)"
 	@echo "reproduce the paper's closed-loop evidence into reproduce/ (QUICK=1: the subset)"
 
 $(BIN)/python:
@@ -30,12 +30,12 @@ lint: $(BIN)/python
 smoke demo: $(BIN)/python
 	$(BIN)/vlm-case demo
 
+# Every benchmark; bench_vlm.py needs a checkpoint: make bench VLM_MODEL=path-or-hub-id.
+BENCHMARKS := $(filter-out benchmarks/bench_vlm.py,$(wildcard benchmarks/bench_*.py))
+
 bench: $(BIN)/python
-	$(BIN)/python benchmarks/bench_envelope.py
-	$(BIN)/python benchmarks/bench_plant.py
-	$(BIN)/python benchmarks/bench_episode.py
-	$(BIN)/python benchmarks/bench_mpc.py
-	$(BIN)/python benchmarks/bench_sweep.py
+	@for bench in $(BENCHMARKS); do echo "== $$bench"; $(BIN)/python $$bench || exit 1; done
+	$(if $(VLM_MODEL),$(BIN)/python benchmarks/bench_vlm.py --model $(VLM_MODEL),@echo "== benchmarks/bench_vlm.py skipped (set VLM_MODEL)")
 
 reproduce: $(BIN)/python
 	$(BIN)/vlm-case reproduce $(if $(QUICK),--quick) --out reproduce

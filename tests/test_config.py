@@ -1,4 +1,4 @@
-"""The configuration tree: defaults from SPEC, YAML overrides, unknown keys rejected."""
+"""The configuration tree: the documented defaults, YAML overrides, unknown keys rejected."""
 
 from __future__ import annotations
 

@@ -93,13 +93,13 @@ class VlmCaseConfig:
     """Every parameter of a vlm-case run.
 
     Attributes:
-        mapping: the context-to-parameter tables of Phi (SPEC §2): what the controller assumes.
-        envelope: the safety-envelope parameters (SPEC §3); its vehicle geometry is derived.
-        vehicle: the ego plant (SPEC §5), the one definition of the vehicle.
+        mapping: the context-to-parameter tables of Phi: what the controller assumes.
+        envelope: the safety-envelope parameters; its vehicle geometry is derived.
+        vehicle: the ego plant, the one definition of the vehicle.
         road: the world's true friction per surface (the physics, apart from Phi).
-        loop: the closed-loop settings (SPEC §5).
-        context: where the context comes from and how it reaches the controller (SPEC §7).
-        controller: which controller drives and every controller's settings (SPEC §4).
+        loop: the closed-loop settings.
+        context: where the context comes from and how it reaches the controller.
+        controller: which controller drives and every controller's settings.
     """
 
     mapping: MappingConfig = field(default_factory=MappingConfig)

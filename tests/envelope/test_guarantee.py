@@ -1,4 +1,4 @@
-"""The RSS guarantee of SPEC §3, checked by simulating the proper response.
+"""The envelope's RSS guarantee, checked by simulating the proper response.
 
 From any state inside the envelope, with the lead braking at up to b_L, the proper response
 ends without collision, at standstill with a gap of at least d_stop, and without the

@@ -33,7 +33,7 @@ def test_lane_frame_sign_convention() -> None:
 
 
 def test_centred_straight_car_has_the_spec_clearance() -> None:
-    # SPEC §3: (3.5 - 1.9) / 2 = 0.8 m on each side at the lane centre.
+    # The documented clearance: (3.5 - 1.9) / 2 = 0.8 m on each side at the lane centre.
     evaluation = evaluate_envelope(LaneState(0.0, 0.0, 25.0), Action(0.0, 0.0), (0.8, 1.0))
     assert float(evaluation.clearance_left_m) == pytest.approx(0.8)
     assert float(evaluation.clearance_right_m) == pytest.approx(0.8)

@@ -64,7 +64,7 @@ def test_margin_vanishes_at_full_observability_recovering_nominal_rss(
 
 
 def test_margin_magnitude_matches_spec_at_90_kph() -> None:
-    # SPEC §3: the defaults give about +30 m at 90 km/h and o_f = 0.5.
+    # The documented defaults give about +30 m at 90 km/h and o_f = 0.5.
     margin = observability_margin_m(25.0, 0.5, CONFIG)
     assert margin == pytest.approx((5.0 + 1.5 * 25.0) * math.sqrt(0.5))
     assert 29.0 < margin < 31.0

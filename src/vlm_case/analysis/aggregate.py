@@ -1,4 +1,4 @@
-"""The paper's metrics over a set of runs (SPEC §6, the paper's Section 4.4).
+"""The paper's metrics over a set of runs (the paper's Section 4.4).
 
 From run summaries (what the store holds), per (condition, controller):
 

@@ -60,21 +60,22 @@ def timing_summary(records: list[dict[str, Any]]) -> dict[str, float]:
 REASONS: dict[str, str] = {
     "longitudinal": (
         "Failures here end behind the lead (collision or a stop inside the minimum gap). Our "
-        "lead commands the SPEC's 6 m/s^2 hard brake and achieves it only as far as 0.95 mu g "
+        "lead commands a 6 m/s^2 hard brake and achieves it only as far as 0.95 mu g "
         "of the road under it allows, like an ABS-braked car; the paper says only that its "
         "CARLA lead 'brakes hard to a stop', and CARLA's achieved deceleration is unpublished. "
         "A controller that keeps no context-aware gap (Base MPC: none; Fixed-Envelope: the "
         "dry-road gap on every surface; VLM-MPC: a headway, braking at most 3 m/s^2) then "
         "has less room than the lead's stop needs. How hard the lead stops decides these "
-        "cells: `python scripts/lead_braking_group.py --lead-efficiency 0.7` or "
-        "`--lead-brake-mps2 3.5` shows the sensitivity."
+        "cells: `python scripts/lead_braking_group.py --out DIR --lead-efficiency 0.7` (or "
+        "`--lead-brake-mps2 3.5`) shows the sensitivity."
     ),
     "lateral": (
         "Failures here leave the lane or lose heading. They are decided by our plant's tyres "
-        "(magic formula with a friction ellipse, no ABS, SPEC §5) on the true friction, where "
+        "(magic formula with a friction ellipse, no ABS) on the true friction, where "
         "the paper's are CARLA's vehicle physics. Some cells sit on the physical edge: on snow "
         "Town04 at 70 km/h needs 98.5 % of mu g on its 195.5 m arc and Town03 at 40 km/h 101 % "
-        "on its 61.9 m arc (SPEC §4a.9), so whether a non-adaptive controller survives the "
+        'on its 61.9 m arc (docs/design.md, "What a prototype of the loop taught"), so '
+        "whether a non-adaptive controller survives the "
         "lowest speed can go either way."
     ),
     "better": (
@@ -86,23 +87,24 @@ REASONS: dict[str, str] = {
     "ttc": (
         "Minimum TTC depends on the gap kept when the lead brakes and on how hard the lead "
         "stops. Ours brakes at up to 6 m/s^2 (on dry, 0.95 mu g = 7.5 m/s^2 would allow it), "
-        "and the envelope's RSS gap and the MPC's spacing follow SPEC §3-§4 with the paper's "
-        "unpublished weights replaced by ours; a harsher or softer lead moves every TTC."
+        "and the envelope's RSS gap and the MPC's spacing are ours (docs/design.md), the "
+        "paper's unpublished weights replaced by ours; a harsher or softer lead moves every TTC."
     ),
     "lateral_metrics": (
-        "Clearance and lateral error come from our lane-keeping weights (SPEC §4a.5) on a "
+        "Clearance and lateral error come from our lane-keeping weight (20) on a "
         "kinematic prediction model over a dynamic plant; the paper's MPC weights and CARLA's "
         "vehicle are not published, so lane keeping of a few centimetres differs."
     ),
     "speed": (
         "Mean speed over successful runs depends on which runs succeed and on how the "
         "controller slows for curves: ours uses the friction-limited curve-speed profile "
-        "(beta 0.8) and the cornering penalty (eta 0.7) of SPEC §4a.4, the paper's values are "
+        "(beta 0.8) and the cornering penalty (eta 0.7), the paper's values are "
         "unpublished."
     ),
     "gap": (
         "The following gap is the MPC's desired spacing d_h + tau_h v + Delta_lon(v, o_f) "
-        "(SPEC §4a.6) with the SPEC's d_h and tau_h; VLM-MPC's comes from its context table's "
+        "with our d_h and tau_h, fitted with the margin to the paper's gaps (docs/design.md); "
+        "VLM-MPC's comes from its context table's "
         "headway. The paper's spacing parameters are unpublished, and its mean gap includes the "
         "closing from the 30 m start as ours does (the converged gap is printed beside it)."
     ),

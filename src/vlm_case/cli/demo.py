@@ -16,7 +16,7 @@ SPEED_MPS = 25.0
 """90 km/h, the top speed of the paper's Town04 runs."""
 
 TIGHTEST_RADIUS_M = 195.5
-"""Tightest arc of the Town04 route (SPEC §5)."""
+"""Tightest arc of the Town04 route."""
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -64,7 +64,7 @@ class SafeguardConfig:
 
 @dataclass(frozen=True, slots=True)
 class ContextConfig:
-    """Where the context comes from, and how it reaches the controller (SPEC §7).
+    """Where the context comes from, and how it reaches the controller.
 
     Attributes:
         backend: ``classifier`` (the default: the embedded model reads the front camera),

@@ -1,4 +1,4 @@
-"""The scene context: four categorical fields a camera can resolve (paper Eq. 4, SPEC §2).
+"""The scene context: four categorical fields a camera can resolve (paper Eq. 4).
 
 The JSON keys and label strings are exactly those a model is asked to emit, so the enum
 values double as the wire format.

@@ -41,7 +41,7 @@ def to_parameters(context: SceneContext, config: MappingConfig | None = None) ->
 
     Args:
         context: the validated scene context.
-        config: the calibration tables; the defaults of SPEC §2 when omitted.
+        config: the calibration tables; the defaults when omitted.
 
     Returns:
         The friction coefficient and forward observability.

@@ -1,4 +1,4 @@
-"""The safeguard between a perception model's answers and the envelope (SPEC §7).
+"""The safeguard between a perception model's answers and the envelope.
 
 The paper's raw live VLM output failed 8 of 18 snow lead-braking runs; its reported
 controller carried a safeguard it did not publish. This one is explicit, and every decision

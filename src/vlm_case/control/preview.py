@@ -34,7 +34,7 @@ def curvature_over_window(
     """Largest |curvature| between each start and start + window (the current point included).
 
     This is the curvature a stop beginning there would brake through, which is what the
-    shared-budget braking of SPEC §3 must leave grip for: a tight curve beyond the stopping
+    envelope's shared-budget braking must leave grip for: a tight curve beyond the stopping
     distance does not limit the stop.
     """
     starts = np.atleast_1d(np.asarray(start_s_m, dtype=np.float64))

@@ -34,7 +34,7 @@ def envelope_function(config: EnvelopeConfig | None = None) -> ca.Function:
     """A ``casadi.Function`` mapping the scalar inputs :data:`INPUT_NAMES` to every term.
 
     Args:
-        config: envelope parameters (smoothing widths included); SPEC §3 defaults if omitted.
+        config: envelope parameters (smoothing widths included); the defaults if omitted.
 
     Returns:
         ``casadi.Function("case_envelope", inputs, outputs)`` with outputs named after the

@@ -47,7 +47,8 @@ class SmoothingConfig:
 
 @dataclass(frozen=True, slots=True)
 class EnvelopeConfig:
-    """Physical and RSS parameters of U_safe = U_fric ∩ U_lon ∩ U_lat (SPEC §3 defaults).
+    """Physical and RSS parameters of U_safe = U_fric ∩ U_lon ∩ U_lat (the defaults and why:
+    docs/design.md, "The envelope's defaults").
 
     Attributes:
         response_time_lon_s: rho_lon, longitudinal response time.
@@ -76,7 +77,7 @@ class EnvelopeConfig:
             argument is exact only when the ego brakes no harder than the lead can: with
             b > b_L the relative speed can reverse while both brake, and the gap's minimum
             then falls before the final stop (a collision the formula does not see). False
-            gives the literal b = min(sqrt(...), b_max) of SPEC §3.
+            gives the literal b = min(sqrt(...), b_max).
         smoothing: widths of smooth approximations (exact by default).
     """
 

@@ -184,7 +184,7 @@ def envelope_terms(
 ) -> EnvelopeTerms:
     """Compute every envelope quantity for states, actions and theta (no validation).
 
-    This is the one definition of the envelope maths (SPEC §3) for both backends.
+    This is the one definition of the envelope maths for both backends.
     """
     # U_fric (Eq. 9): the combined demand of the action against f_m mu g.
     lat_accel = lateral_accel_mps2(speed_mps, steer_rad, config, ops)
@@ -270,7 +270,7 @@ def evaluate_envelope(
         state: lane-frame states (arrays broadcast together).
         action: actions [a, delta] to test.
         theta: envelope parameters, or a pair of arrays (mu, o_f) for many at once.
-        config: envelope parameters; SPEC §3 defaults when omitted.
+        config: envelope parameters; the defaults when omitted.
 
     Returns:
         All envelope quantities, signed margins and membership per set.

@@ -1,6 +1,6 @@
 """U_fric: the shared friction budget that couples braking and steering (paper Eqs. 8-9).
 
-With the friction-utilisation margin f_m of SPEC §3 the circle reads
+With the friction-utilisation margin f_m (docs/design.md, "Friction margin") the circle reads
 ``a^2 + a_y^2 <= (f_m mu g)^2`` with ``a_y = v^2 tan(delta) / L``; f_m = 1 is the paper's pure
 circle. Tyres saturate a few percent below mu g (load transfer, combined slip, actuator lag),
 which is why the default keeps 15 % in reserve.

@@ -1,4 +1,5 @@
-"""U_lat: an RSS rule against the lane edges (paper Eqs. 13-15, sign-corrected per SPEC §1).
+"""U_lat: an RSS rule against the lane edges (paper Eqs. 13-15, sign-corrected: see
+docs/design.md, "Lane frame and sign convention").
 
 Lane frame (ISO 8855): e_y is positive to the LEFT, so
 

@@ -1,4 +1,4 @@
-"""U_lon: the visibility-aware RSS following distance (paper Eqs. 10-12, SPEC §3).
+"""U_lon: the visibility-aware RSS following distance (paper Eqs. 10-12).
 
 The safe gap is the RSS same-direction distance with context-dependent braking, plus the
 observability margin and the standstill gap:

@@ -1,8 +1,9 @@
 """The RSS proper response, simulated in closed form, to check the envelope's guarantee.
 
-SPEC §3 states the guarantee: from a state inside U_safe, with the lead braking at no more
-than b_L, the proper response ends without collision, at standstill with a gap of at least
-d_stop, and without crossing a lane edge. As in RSS the two directions are argued separately:
+The guarantee (docs/design.md, "The envelope's defaults"): from a state inside U_safe, with the
+lead braking at no more than b_L, the proper response ends without collision, at standstill
+with a gap of at least d_stop, and without crossing a lane edge. As in RSS the two directions
+are argued separately:
 
 * longitudinal: the ego may accelerate at up to a_bar during rho_lon, then brakes at the
   braking b of U_lon (inside the friction circle after the curve ahead) until it stops;

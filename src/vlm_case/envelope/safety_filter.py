@@ -113,7 +113,7 @@ def filter_action(
         state: one lane-frame state.
         desired: the controller's action.
         theta: envelope parameters in force.
-        config: envelope parameters; SPEC §3 defaults when omitted.
+        config: envelope parameters; the defaults when omitted.
         accel_ceiling_mps2: an upper bound on the acceleration from the road ahead (the
             curve-speed profile of :mod:`vlm_case.envelope.anticipation`); it yields to the
             lateral rule and the friction circle, which keep the car in its lane now.

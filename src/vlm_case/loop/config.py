@@ -1,4 +1,5 @@
-"""Settings of the closed loop (SPEC §5), readable without loading the simulator."""
+"""The ``loop`` section of the configuration tree: how a run is simulated (readable without
+loading the simulator)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from vlm_case.validation import require_non_negative, require_positive
 
 @dataclass(frozen=True, slots=True)
 class LoopConfig:
-    """How a run is simulated (SPEC §5): clocks, start, preview, timeout, seeded noise.
+    """How a run is simulated: clocks, start, preview, timeout, seeded noise.
 
     Attributes:
         control_period_s: controller period (20 Hz).

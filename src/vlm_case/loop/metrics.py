@@ -1,4 +1,4 @@
-"""Per-run metrics of SPEC §6 / the paper's Section 4.4, computed from a run's log.
+"""Per-run metrics (the paper's Section 4.4), computed from a run's log.
 
 The log of a failed run includes its overrun (driven until the paper's end of a failed run),
 so every metric is measured over the stretch the paper measures: the boundary clearance of

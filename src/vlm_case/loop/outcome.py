@@ -1,6 +1,6 @@
-"""Outcome labels and the termination rules of SPEC §5 (one label per run).
+"""Outcome labels and the termination rules (one label per run).
 
-A run's outcome follows SPEC §5: a lane departure is the yawed footprint crossing a lane
+A run's outcome: a lane departure is the yawed footprint crossing a lane
 edge. The paper ends a failed run later, when the vehicle (its reference point) has left the
 lane or its heading error is past the limit, and reports the boundary clearance reached by
 then (its failed runs average negative clearances). :func:`paper_failure` states that rule;

@@ -1,4 +1,4 @@
-"""The lead vehicle: a point on the ego's lane that follows a speed profile (SPEC §5).
+"""The lead vehicle: a point on the ego's lane that follows a speed profile.
 
 Profiles: ``constant_speed`` (accelerate from rest at up to 4 m/s^2 to the lead speed, then
 hold it) and ``brake_to_stop`` (the same, then a hard brake commanded at 6 m/s^2 to a stop

@@ -6,8 +6,9 @@ leaves sample i with its heading and curvature, so positions and the projection 
 pose into the lane frame are exact on arcs and straights (the CARLA routes are made of both).
 
 The course a run drives is the mapped route with a straight run-up before it (both vehicles
-start at rest there, SPEC §5) and a straight extension after it (so a lead ahead of a finishing
-ego still has road). Course arc length ``s_m`` starts at 0 at the beginning of the run-up.
+start at rest there, docs/design.md, "Routes") and a straight extension after it (so a lead
+ahead of a finishing ego still has road). Course arc length ``s_m`` starts at 0 at the
+beginning of the run-up.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Parameters of the MPC (SPEC §4, §4a): horizon, weights, limits, solver; the variants' flags.
+"""Parameters of the MPC: horizon, weights, limits, solver; the variants' flags (the choices
+behind them: docs/design.md, "What a prototype of the loop taught").
 
 Readable without CasADi (the configuration tree and the controller registry import it).
 """
@@ -28,7 +29,8 @@ class SolverKind(enum.StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class MpcWeightsConfig:
-    """Cost weights (SPEC §4a: lane keeping 20, strong cornering penalty, terminal weight 1)."""
+    """Cost weights (lane keeping 20, a strong cornering penalty, terminal weight 1: see
+    docs/design.md, "What a prototype of the loop taught")."""
 
     lateral_offset: float = 20.0
     heading_error: float = 5.0

@@ -234,7 +234,7 @@ class MpcController:
         late = time.perf_counter() - start > config.time_budget_s
         if late and config.enforce_time_budget:
             # Too late for this control period: the plan is kept as the next warm start, but
-            # the action applied now is the fallback (SPEC §4).
+            # the action applied now is the fallback.
             reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = attempt.accel_mps2, attempt.steer_rad

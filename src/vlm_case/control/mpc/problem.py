@@ -1,7 +1,8 @@
 """The MPC's nonlinear program, written stage by stage for fatrop's structure detection.
 
-Prediction model: the paper's kinematic bicycle in the lane frame (Eq. 16) with the actuator
-lag of SPEC §4a as a state, discretised by forward Euler at ``step_s``:
+Prediction model: the paper's kinematic bicycle in the lane frame (Eq. 16) with the actuator lag
+as a state (docs/design.md, "What a prototype of the loop taught"), discretised by forward Euler
+at ``step_s``:
 
     e_y+   = e_y + dt v sin(e_psi)
     e_psi+ = e_psi + dt (v tan(delta) / L - v cos(e_psi) kappa_k)
@@ -298,7 +299,7 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
                 config.jerk_max_mps3 * config.step_s,
                 f"jerk{k}",
             )
-        # 3. Cornering penalty and path-demand term as slack constraints (SPEC §4a.3-4).
+        # 3. Cornering penalty and path-demand term as slack constraints (design notes).
         demand = v**2 * ca.fabs(curvature[k])
         add(
             corner - (demand - config.corner_share * friction * rows.gravity_mps2),

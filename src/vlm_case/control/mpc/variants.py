@@ -1,4 +1,4 @@
-"""The MPC family as configurations of one problem (SPEC §4): which envelope, which theta."""
+"""The MPC family as configurations of one problem: which envelope, which theta."""
 
 from __future__ import annotations
 
