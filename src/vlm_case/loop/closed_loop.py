@@ -58,6 +58,19 @@ def _action_problem(output: ControlOutput, vehicle: VehicleConfig) -> str:
 
 
 @dataclass(frozen=True, slots=True)
+class _Measured:
+    """What one step measures of the true world (for the log and the termination rules)."""
+
+    mu_true: float
+    lane_width_m: float
+    clearance_m: float
+    gap_m: float
+    lead_speed_mps: float
+    closing_mps: float
+    friction_usage: float
+
+
+@dataclass(frozen=True, slots=True)
 class LoopResult:
     """How the stepped run ended.
 
@@ -251,20 +264,51 @@ class ClosedLoop:
     def _record(self, output: ControlOutput) -> tuple[StepFacts, float, str]:
         """Log this step; the facts the rules read, the true friction under the car, and why
         the action is bad ("" if it is not)."""
-        world, envelope, reading = self.world, self._envelope, self.reading
-        state, pose, lead = world.plant.state, self._pose, world.lead
         problem = _action_problem(output, self._vehicle)
+        measured = self._measure()
+        self._recorder.add(self._log_row(output, measured, problem))
+        lead, route = self.world.lead, self.world.route
+        step = StepFacts(
+            footprint_clearance_m=measured.clearance_m,
+            heading_error_rad=self._pose.heading_error_rad,
+            lateral_offset_m=self._pose.lateral_offset_m,
+            lane_width_m=measured.lane_width_m,
+            gap_m=measured.gap_m,
+            ego_speed_mps=self.world.plant.state.speed_mps,
+            lead_speed_mps=measured.lead_speed_mps,
+            lead_stopping=lead is not None and lead.braking,
+            on_route=self.s_m >= route.route_start_s_m,
+            route_completed=self.s_m >= route.route_end_s_m,
+        )
+        return step, measured.mu_true, problem
+
+    def _measure(self) -> _Measured:
+        """The step's true quantities: friction, lane, clearance, gap, closing, grip used."""
+        world, envelope = self.world, self._envelope
+        state, pose = world.plant.state, self._pose
         mu_true = world.scenario.friction.at(self.s_m)
         lane_width = float(world.route.lane_width_at(self.s_m))
         left, right = clearances_m(
             pose.lateral_offset_m, pose.heading_error_rad, lane_width, envelope
         )
-        clearance = float(min(left, right))
-        gap = self.gap_m
-        lead_speed = 0.0 if lead is None else lead.speed_mps
-        closing = state.speed_mps - lead_speed
+        lead_speed = 0.0 if world.lead is None else world.lead.speed_mps
         lat_accel = lateral_accel_mps2(state.speed_mps, state.steer_rad, envelope)
         demand = float(friction_usage(state.accel_actual_mps2, lat_accel, mu_true, envelope))
+        return _Measured(
+            mu_true=mu_true,
+            lane_width_m=lane_width,
+            clearance_m=float(min(left, right)),
+            gap_m=self.gap_m,
+            lead_speed_mps=lead_speed,
+            closing_mps=state.speed_mps - lead_speed,
+            friction_usage=demand,
+        )
+
+    def _log_row(self, output: ControlOutput, measured: _Measured, problem: str) -> LogRow:
+        """The step's log row (the commanded action is NaN where it is bad)."""
+        world, envelope, reading = self.world, self._envelope, self.reading
+        state, pose, lead = world.plant.state, self._pose, world.lead
+        m = measured
         used, estimate = output.diagnostics.theta_used, reading.estimate
         events = "; ".join(
             f"frame {e.frame_id} {e.kind}: {e.detail}" for e in self.perception.drain_events()
@@ -272,66 +316,51 @@ class ClosedLoop:
         lead_x, lead_y = math.nan, math.nan
         if lead is not None:
             lead_x, lead_y = (float(v) for v in world.route.position_at(lead.s_m))
-        self._recorder.add(
-            LogRow(
-                time_s=self.time_s,
-                s_m=self.s_m,
-                x_m=state.x_m,
-                y_m=state.y_m,
-                yaw_rad=state.yaw_rad,
-                lateral_offset_m=pose.lateral_offset_m,
-                heading_error_rad=pose.heading_error_rad,
-                speed_mps=state.speed_mps,
-                gap_m=gap,
-                relative_speed_mps=-closing,
-                ttc_s=float(time_to_collision_s(np.asarray(gap), np.asarray(closing))),
-                mu_true=mu_true,
-                context_event=events,
-                context_in_force="/".join(reading.in_force.context.to_json_dict().values()),
-                context_age_s=reading.in_force.age_s,
-                context_status=str(reading.in_force.status),
-                mu_context=reading.mu_context,
-                mu_estimate=math.nan if estimate is None else estimate.mean,
-                mu_estimate_low=math.nan if estimate is None else estimate.low,
-                mu_estimate_high=math.nan if estimate is None else estimate.high,
-                mu_loop=reading.theta.friction_coeff,
-                o_f_context=reading.theta.observability,
-                mu_used=math.nan if used is None else used.friction_coeff,
-                o_f_used=math.nan if used is None else used.observability,
-                accel_cmd_mps2=math.nan if problem else output.accel_mps2,
-                steer_cmd_rad=math.nan if problem else output.steer_rad,
-                accel_applied_mps2=state.accel_actual_mps2,
-                steer_applied_rad=state.steer_rad,
-                friction_usage=demand,
-                grip_usage=demand * envelope.friction_margin,
-                footprint_clearance_m=clearance,
-                lane_width_m=lane_width,
-                lead_s_m=math.nan if lead is None else lead.s_m,
-                lead_x_m=lead_x,
-                lead_y_m=lead_y,
-                lead_speed_mps=lead_speed,
-                lead_accel_mps2=0.0 if lead is None else lead.accel_mps2,
-                solve_time_s=float(output.diagnostics.solve_time_s),
-                iterations=int(output.diagnostics.iterations),
-                slack_used=float(output.diagnostics.slack_used),
-                fallback=bool(output.diagnostics.fallback),
-                solver_status=output.diagnostics.status,
-                after_outcome=self.outcome is not None,
-            )
-        )
-        step = StepFacts(
-            footprint_clearance_m=clearance,
-            heading_error_rad=pose.heading_error_rad,
+        return LogRow(
+            time_s=self.time_s,
+            s_m=self.s_m,
+            x_m=state.x_m,
+            y_m=state.y_m,
+            yaw_rad=state.yaw_rad,
             lateral_offset_m=pose.lateral_offset_m,
-            lane_width_m=lane_width,
-            gap_m=gap,
-            ego_speed_mps=state.speed_mps,
-            lead_speed_mps=lead_speed,
-            lead_stopping=lead is not None and lead.braking,
-            on_route=self.s_m >= world.route.route_start_s_m,
-            route_completed=self.s_m >= world.route.route_end_s_m,
+            heading_error_rad=pose.heading_error_rad,
+            speed_mps=state.speed_mps,
+            gap_m=m.gap_m,
+            relative_speed_mps=-m.closing_mps,
+            ttc_s=float(time_to_collision_s(np.asarray(m.gap_m), np.asarray(m.closing_mps))),
+            mu_true=m.mu_true,
+            context_event=events,
+            context_in_force="/".join(reading.in_force.context.to_json_dict().values()),
+            context_age_s=reading.in_force.age_s,
+            context_status=str(reading.in_force.status),
+            mu_context=reading.mu_context,
+            mu_estimate=math.nan if estimate is None else estimate.mean,
+            mu_estimate_low=math.nan if estimate is None else estimate.low,
+            mu_estimate_high=math.nan if estimate is None else estimate.high,
+            mu_loop=reading.theta.friction_coeff,
+            o_f_context=reading.theta.observability,
+            mu_used=math.nan if used is None else used.friction_coeff,
+            o_f_used=math.nan if used is None else used.observability,
+            accel_cmd_mps2=math.nan if problem else output.accel_mps2,
+            steer_cmd_rad=math.nan if problem else output.steer_rad,
+            accel_applied_mps2=state.accel_actual_mps2,
+            steer_applied_rad=state.steer_rad,
+            friction_usage=m.friction_usage,
+            grip_usage=m.friction_usage * envelope.friction_margin,
+            footprint_clearance_m=m.clearance_m,
+            lane_width_m=m.lane_width_m,
+            lead_s_m=math.nan if lead is None else lead.s_m,
+            lead_x_m=lead_x,
+            lead_y_m=lead_y,
+            lead_speed_mps=m.lead_speed_mps,
+            lead_accel_mps2=0.0 if lead is None else lead.accel_mps2,
+            solve_time_s=float(output.diagnostics.solve_time_s),
+            iterations=int(output.diagnostics.iterations),
+            slack_used=float(output.diagnostics.slack_used),
+            fallback=bool(output.diagnostics.fallback),
+            solver_status=output.diagnostics.status,
+            after_outcome=self.outcome is not None,
         )
-        return step, mu_true, problem
 
     def _finish(self, outcome: Outcome, reason: str) -> Outcome:
         self.outcome, self.reason = outcome, reason

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -170,6 +170,69 @@ def _validate(model: Any, processor: VlmProcessor, frames: list[LabelledFrame]) 
     return accuracy
 
 
+@dataclass
+class _Training:
+    """Where a fine-tuning run stands: its step, the best validation so far, the loss
+    history not yet written, and every step's loss."""
+
+    step: int = 0
+    best_step: int = 0
+    best_accuracy: float = -1.0
+    history: list[dict[str, Any]] = field(default_factory=list)
+    losses: list[float] = field(default_factory=list)
+
+
+def _optimizer_step(
+    model: Any,
+    optimizer: Any,
+    processor: VlmProcessor,
+    train_frames: list[LabelledFrame],
+    state: _Training,
+    settings: FinetuneConfig,
+    torch: Any,
+) -> float:
+    """One optimizer step over ``grad_accumulation`` frames of the seeded order; its loss."""
+    torch.manual_seed(settings.seed * 1_000_003 + state.step)  # dropout, as if never resumed
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate_at(state.step, settings)
+    device = next(model.parameters()).device
+    total = 0.0
+    for micro in range(settings.grad_accumulation):
+        position = state.step * settings.grad_accumulation + micro
+        epoch, index = divmod(position, len(train_frames))
+        frame = train_frames[int(_frame_order(len(train_frames), settings.seed, epoch)[index])]
+        example = training_example(processor, read_frame_image(frame), frame.context)
+        batch = {key: value.to(device) for key, value in example.items()}
+        loss = model(**batch).loss / settings.grad_accumulation
+        loss.backward()
+        total += float(loss.detach())
+    optimizer.step()
+    optimizer.zero_grad(set_to_none=True)
+    return total
+
+
+def _checkpoint(
+    out: Path,
+    model: Any,
+    optimizer: Any,
+    processor: VlmProcessor,
+    val_frames: list[LabelledFrame],
+    state: _Training,
+    torch: Any,
+) -> float:
+    """Validate, keep the best adapter, write the history and the resumable last state;
+    the validation accuracy."""
+    accuracy = _validate(model, processor, val_frames)
+    if accuracy > state.best_accuracy:
+        state.best_step, state.best_accuracy = state.step, accuracy
+        replace_folder(out / "best", model.save_pretrained)
+    # History first: lines past the checkpoint are dropped when resuming.
+    append_history(out, state.history)
+    state.history = []
+    save_last(out, model, optimizer, state.step, state.best_step, state.best_accuracy, torch)
+    return accuracy
+
+
 def finetune(
     model_id: str,
     data: Path,
@@ -180,6 +243,11 @@ def finetune(
 ) -> FinetuneReport:
     """Fine-tune a LoRA adapter on ``data``'s train split, selected on its val split.
 
+    1. Read the splits and prepare (or resume) the output folder.
+    2. Load the processor and the base model with a fresh (or the resumed) adapter.
+    3. Step the optimizer; validate and checkpoint every ``eval_every`` steps and at the end.
+    4. Write the run's summary.
+
     Raises:
         InvalidInputError: bad data or output folder.
         UnavailableError: a missing library, or 4-bit without a GPU.
@@ -187,82 +255,65 @@ def finetune(
     """
     torch = _torch()
     started = time.perf_counter()
+    out = Path(out)
+    # 1. The splits and the output folder.
     train_frames = load_split(data, "train")
     val_frames = load_split(data, "val")[: settings.val_frames]
     if not train_frames or not val_frames:
         raise InvalidInputError(f"{data}: the train and val splits must hold frames")
     identity = _identity(model_id, data, settings)
-    resume = prepare_out(Path(out), identity, overwrite)
+    resume = prepare_out(out, identity, overwrite)
+    # 2. The model with its adapter, and the optimizer.
     processor = load_processor(model_id, settings.max_pixels)
     model = _adapted_model(model_id, settings, torch)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=settings.learning_rate, weight_decay=0.0)
-    step, best_step, best_accuracy, history = 0, 0, -1.0, []
+    state = _Training()
     if resume:
-        step, best_step, best_accuracy = load_last(Path(out), model, optimizer, torch)
-    resumed_from = step
-    device = next(model.parameters()).device
+        state.step, state.best_step, state.best_accuracy = load_last(out, model, optimizer, torch)
+    resumed_from = state.step
     model.train()
-    losses: list[float] = []
-    while step < settings.steps:
-        torch.manual_seed(settings.seed * 1_000_003 + step)  # dropout, as if never resumed
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate_at(step, settings)
-        total = 0.0
-        for micro in range(settings.grad_accumulation):
-            position = step * settings.grad_accumulation + micro
-            epoch, index = divmod(position, len(train_frames))
-            frame = train_frames[int(_frame_order(len(train_frames), settings.seed, epoch)[index])]
-            example = training_example(processor, read_frame_image(frame), frame.context)
-            batch = {key: value.to(device) for key, value in example.items()}
-            loss = model(**batch).loss / settings.grad_accumulation
-            loss.backward()
-            total += float(loss.detach())
-        optimizer.step()
-        optimizer.zero_grad(set_to_none=True)
-        step += 1
-        losses.append(total)
-        record: dict[str, Any] = {"step": step, "loss": total}
-        history.append(record)
-        if step % settings.eval_every == 0 or step == settings.steps:
-            accuracy = _validate(model, processor, val_frames)
-            record["val_all_fields_accuracy"] = accuracy
-            if accuracy > best_accuracy:
-                best_step, best_accuracy = step, accuracy
-                replace_folder(Path(out) / "best", model.save_pretrained)
-            # History first: lines past the checkpoint are dropped when resuming.
-            append_history(Path(out), history)
-            history = []
-            save_last(Path(out), model, optimizer, step, best_step, best_accuracy, torch)
+    # 3. Train, validating and checkpointing as it goes.
+    while state.step < settings.steps:
+        total = _optimizer_step(model, optimizer, processor, train_frames, state, settings, torch)
+        state.step += 1
+        state.losses.append(total)
+        record: dict[str, Any] = {"step": state.step, "loss": total}
+        state.history.append(record)
+        if state.step % settings.eval_every == 0 or state.step == settings.steps:
+            record["val_all_fields_accuracy"] = _checkpoint(
+                out, model, optimizer, processor, val_frames, state, torch
+            )
         _report(
             progress,
             settings,
-            step,
-            losses,
+            state.step,
+            state.losses,
             record,
-            best_step,
-            best_accuracy,
+            state.best_step,
+            state.best_accuracy,
             started,
             resumed_from,
         )
-    final_loss = float(np.mean(losses[-20:])) if losses else float("nan")
+    # 4. The summary.
+    final_loss = float(np.mean(state.losses[-20:])) if state.losses else float("nan")
     report = FinetuneReport(
-        Path(out),
-        step,
+        out,
+        state.step,
         resumed_from,
-        best_step,
-        best_accuracy,
+        state.best_step,
+        state.best_accuracy,
         final_loss,
         time.perf_counter() - started,
     )
     write_json(
-        Path(out) / RUN_FILE,
+        out / RUN_FILE,
         {
             "identity": identity,
             "status": "done",
-            "steps": step,
-            "best_step": best_step,
-            "best_val_all_fields_accuracy": best_accuracy,
+            "steps": state.step,
+            "best_step": state.best_step,
+            "best_val_all_fields_accuracy": state.best_accuracy,
             "train_frames": len(train_frames),
             "val_frames": len(val_frames),
         },

@@ -148,6 +148,45 @@ def export_weights(
     return ClassifierWeights.from_arrays(raw, "exported weights")
 
 
+@dataclass(frozen=True)
+class _Step:
+    """What one training step updates: the network, its optimiser and schedule, the loss."""
+
+    model: Any
+    optimiser: Any
+    schedule: Any
+    loss_function: Any
+
+
+def _train_epoch(
+    torch: Any,
+    step: _Step,
+    x_train: Any,
+    y_train: dict[str, Any],
+    rng: np.random.Generator,
+    batch_size: int,
+) -> float:
+    """One pass over the training frames in a seeded order, each batch half mirrored at
+    random; the summed loss (per frame)."""
+    step.model.train()
+    frames = len(x_train)
+    order = torch.from_numpy(rng.permutation(frames))
+    total = 0.0
+    for begin in range(0, frames, batch_size):
+        index = order[begin : begin + batch_size]
+        batch = x_train[index]
+        flip = torch.from_numpy(rng.random(len(index)) < 0.5)
+        batch[flip] = batch[flip].flip(3)
+        outputs = step.model(batch)
+        loss = sum(step.loss_function(outputs[name], y_train[name][index]) for name in LABELS)
+        step.optimiser.zero_grad()
+        loss.backward()
+        step.optimiser.step()
+        step.schedule.step()
+        total += float(loss.detach()) * len(index)
+    return total
+
+
 def train_classifier(
     data: Path,
     out: Path,
@@ -185,21 +224,8 @@ def train_classifier(
     loss_function = torch.nn.CrossEntropyLoss()
     best: tuple[float, int, dict[str, Any], dict[str, float]] = (-1.0, 0, {}, {})
     for epoch in range(1, chosen.epochs + 1):
-        model.train()
-        order = torch.from_numpy(rng.permutation(len(train)))
-        total = 0.0
-        for begin in range(0, len(train), chosen.batch_size):
-            index = order[begin : begin + chosen.batch_size]
-            batch = x_train[index]
-            flip = torch.from_numpy(rng.random(len(index)) < 0.5)
-            batch[flip] = batch[flip].flip(3)
-            outputs = model(batch)
-            loss = sum(loss_function(outputs[name], y_train[name][index]) for name in LABELS)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            schedule.step()
-            total += float(loss.detach()) * len(index)
+        step = _Step(model, optimiser, schedule, loss_function)
+        total = _train_epoch(torch, step, x_train, y_train, rng, chosen.batch_size)
         # 3. Validation: keep the best epoch.
         accuracy, fields = _accuracy(torch, model, x_val, val)
         if accuracy > best[0]:

@@ -25,21 +25,17 @@ are in :mod:`vlm_case.control.mpc.solvers`.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from vlm_case.casadi_ops import CASADI
-from vlm_case.control.mpc.config import MpcConfig, SolverKind
-from vlm_case.control.mpc.layout import CONTROL, NU, NX, SCALARS, STATE, ParameterLayout
+from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.layout import CONTROL, NU, NX, STATE, ParameterLayout
 from vlm_case.control.mpc.solvers import make_solver, solver_options
+from vlm_case.control.mpc.stages import ProblemData, Stages, add_stage
 from vlm_case.envelope.config import EnvelopeConfig
-from vlm_case.envelope.envelope import envelope_terms
-from vlm_case.envelope.longitudinal import observability_margin_m
 
 
 @dataclass(frozen=True)
@@ -159,22 +155,6 @@ class MpcProblem:
         return slice(start, start + (NX + NU if k < self.layout.horizon else NX))
 
 
-def _dynamics(x: Any, u: Any, curvature: Any, config: MpcConfig, wheelbase_m: float) -> Any:
-    dt = config.step_s
-    e_y, e_psi, v, s, dv, a_act = (x[i] for i in range(6))
-    accel, steer = u[0], u[1]
-    return ca.vertcat(
-        e_y + dt * v * ca.sin(e_psi),
-        e_psi + dt * (v * ca.tan(steer) / wheelbase_m - v * ca.cos(e_psi) * curvature),
-        v + dt * a_act,
-        s + dt * dv,
-        dv - dt * a_act,
-        a_act + dt * (accel - a_act) / config.accel_lag_s,
-        accel,
-        steer,
-    )
-
-
 @functools.lru_cache(maxsize=16)
 def shared_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool) -> MpcProblem:
     """:func:`build_problem`, built once per process for each (config, envelope, flag).
@@ -195,178 +175,41 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
         use_envelope: impose U_safe's rows (Base MPC has none).
     """
     n = config.horizon_steps
-    weights = config.weights
     rows = config.envelope_for_mpc(envelope)
     layout = ParameterLayout(n)
-    p = ca.SX.sym("p", layout.size)
-    x0 = p[:NX]
-    curvature = p[NX : NX + n]
-    curvature_max = p[NX + n : NX + 2 * n]
-    speed_limit = p[layout.speed_limits]
-    friction, observability, speed_ref, lead_flag, follow_flag, lane_width = (
-        p[layout.scalar(name)] for name in SCALARS
-    )
-    limit = rows.friction_margin * friction * rows.gravity_mps2
-    path_limit = (1.0 + config.path_demand_tolerance) * limit
-
-    xs = [ca.SX.sym(f"x{k}", NX) for k in range(n + 1)]
-    us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
-    variables: list[Any] = []
-    lbx: list[float] = []
-    ubx: list[float] = []
-    inf = float("inf")
-    u_low = [config.accel_min_mps2, -config.steer_max_rad, *[0.0] * (NU - 2)]
-    u_high = [config.accel_max_mps2, config.steer_max_rad, *[inf] * (NU - 2)]
-    for k in range(n + 1):
-        variables.append(xs[k])
-        lbx += [-inf] * NX
-        ubx += [inf] * NX
-        if k < n:
-            variables.append(us[k])
-            lbx += u_low
-            ubx += u_high
-
-    constraints: list[Any] = []
-    lbg: list[float] = []
-    ubg: list[float] = []
-    equality: list[bool] = []
-    names: list[str] = []
-    stages: list[int] = []
-    stage_rows = [0] * (n + 1)  # non-dynamics rows per stage (HPIPM's ng)
-    current_stage = 0
-
-    def add(expr: Any, low: float, high: float, name: str) -> None:
-        constraints.append(expr)
-        lbg.append(low)
-        ubg.append(high)
-        equality.append(low == high)
-        names.append(name)
-        stages.append(current_stage)
-        if not name.startswith("dyn"):
-            stage_rows[current_stage] += 1
-
-    def spacing_target(v: Any) -> Any:
-        margin = observability_margin_m(v, observability, rows, CASADI)
-        return config.standstill_spacing_m + config.time_headway_s * v + margin
-
-    # The cost is sum(r_i^2) + linear slack terms; the residuals r_i = sqrt(w_i) e_i are
-    # kept so that the RTI mode can use the Gauss-Newton Hessian 2 J_r^T J_r.
-    residuals: list[Any] = []
-    linear_cost: list[Any] = []
-    # The friction circle is a sum of squares too: its rows and terms let the RTI Hessian
-    # carry the circle's curvature in Gauss-Newton form (see _solver_options).
-    circle_rows: list[int] = []
-    circle_terms: list[Any] = []
-
-    def square(weight: float, error: Any, flag: Any = 1.0) -> None:
-        residuals.append(flag * math.sqrt(weight) * error)
-
-    def tracking(x: Any, scale: float = 1.0) -> None:
-        e_y, e_psi, v, s = x[0], x[1], x[2], x[3]
-        square(scale * weights.lateral_offset, e_y)
-        square(scale * weights.heading_error, e_psi)
-        square(scale * weights.speed, v - speed_ref)
-        square(scale * weights.spacing, s - spacing_target(v), follow_flag)
-
+    data = ProblemData.symbols(layout, config, rows)
+    # 1. The variables, then each stage's rows and cost terms (stages.add_stage).
+    program = Stages.start(config)
     for k in range(n):
-        current_stage = k
-        x, u = xs[k], us[k]
-        e_y, e_psi, v, s, dv, a_act, a_prev, d_prev = (x[i] for i in range(NX))
-        accel, steer, slack_lon, slack_left, slack_right, corner, path, excess = (
-            u[i] for i in range(NU)
-        )
-        # 1. Dynamics (and the initial state), as fatrop expects them.
-        next_state = _dynamics(x, u, curvature[k], config, rows.wheelbase_m)
-        for i in range(NX):
-            gap = next_state[i] - xs[k + 1][i]  # HPIPM's [A B -I] layout ...
-            if config.solver is not SolverKind.RTI:
-                gap = -gap  # ... fatrop's structure detection wants +I on x_{k+1}
-            add(gap, 0.0, 0.0, f"dyn{k}_{STATE[i]}")
-        if k == 0:
-            for i in range(NX):
-                add(x[i] - x0[i], 0.0, 0.0, f"init_{STATE[i]}")
-        # 2. Rate limits (the first step may jump from the last applied command).
-        add(
-            steer - d_prev,
-            -config.steer_rate_max_radps * config.step_s,
-            config.steer_rate_max_radps * config.step_s,
-            f"steer_rate{k}",
-        )
-        if k > 0:
-            add(
-                accel - a_prev,
-                -config.jerk_max_mps3 * config.step_s,
-                config.jerk_max_mps3 * config.step_s,
-                f"jerk{k}",
-            )
-        # 3. Cornering penalty and path-demand term as slack constraints (design notes).
-        demand = v**2 * ca.fabs(curvature[k])
-        add(
-            corner - (demand - config.corner_share * friction * rows.gravity_mps2),
-            0.0,
-            inf,
-            f"corner{k}",
-        )
-        add(path - (a_act**2 + demand**2 - path_limit**2), 0.0, inf, f"path{k}")
-        # 4. The envelope: friction circle hard, RSS and lateral rows softened.
-        if use_envelope:
-            terms = envelope_terms(
-                lateral_offset_m=e_y,
-                heading_error_rad=e_psi,
-                speed_mps=v,
-                gap_m=s,
-                lead_speed_mps=ca.fmax(v + dv, 0.0),
-                lane_width_m=lane_width,
-                curvature_ahead_1pm=curvature_max[k],
-                accel_mps2=a_act,
-                steer_rad=steer,
-                friction_coeff=friction,
-                observability=observability,
-                config=rows,
-                ops=CASADI,
-            )
-            accel_next = a_act + config.step_s * (accel - a_act) / config.accel_lag_s
-            circle_rows.append(len(constraints))
-            circle_terms.extend([accel_next, terms.lateral_accel_mps2])
-            add(accel_next**2 + terms.lateral_accel_mps2**2 - limit**2, -inf, 0.0, f"fric{k}")
-            add(lead_flag * (terms.d_lon_m - s) - slack_lon, -inf, 0.0, f"rss{k}")
-            add(terms.drift_left_m - terms.clearance_left_m - slack_left, -inf, 0.0, f"latL{k}")
-            add(terms.drift_right_m - terms.clearance_right_m - slack_right, -inf, 0.0, f"latR{k}")
-            if config.anticipation:
-                # The anticipation profile on x_{k+1} (v_{k+1} = v_k + dt a_act,k), softened.
-                v_next = v + config.step_s * a_act
-                add(v_next - speed_limit[k] - excess, -inf, 0.0, f"anticip{k}")
-        # 5. Stage cost: squared residuals plus the exact (L1) penalties.
-        tracking(x)
-        square(weights.accel, accel)
-        square(weights.steer, steer)
-        square(weights.accel_rate, accel - a_prev)
-        square(weights.steer_rate, steer - d_prev)
-        square(weights.corner_quadratic, corner)
-        for slack in (slack_lon, slack_left, slack_right, excess):
-            square(weights.slack_quadratic, slack)
-        linear_cost.append(
-            weights.corner_linear * corner
-            + weights.path_demand * path
-            + weights.slack_linear * (slack_lon + slack_left + slack_right + excess)
-        )
-    tracking(xs[n], weights.terminal)
-    residual = ca.vertcat(*residuals)
-    cost = ca.sumsqr(residual) + ca.sum1(ca.vertcat(*linear_cost))
-
-    nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": p}
-    circle = (circle_rows, ca.vertcat(*circle_terms)) if circle_rows else None
-    plugin, options = solver_options(config, equality, stage_rows, residual, circle, nlp)
+        add_stage(program, k, data, config, rows, use_envelope)
+    program.tracking(program.xs[n], data, config, rows, config.weights.terminal)
+    # 2. The cost: the sum of squared residuals (kept for the RTI's Gauss-Newton Hessian)
+    #    plus the linear penalties.
+    residual = ca.vertcat(*program.residuals)
+    cost = ca.sumsqr(residual) + ca.sum1(ca.vertcat(*program.linear_cost))
+    nlp = {
+        "x": ca.vertcat(*program.variables),
+        "f": cost,
+        "g": ca.vertcat(*program.constraints),
+        "p": data.p,
+    }
+    # 3. The solver for the configured mode, compiled where it can be.
+    circle = None
+    if program.circle_rows:
+        circle = (program.circle_rows, ca.vertcat(*program.circle_terms))
+    plugin, options = solver_options(
+        config, program.equality, program.stage_rows, residual, circle, nlp
+    )
     solver, compiled = make_solver(nlp, plugin, options, config.compile_mode)
     return MpcProblem(
         solver=solver,
-        lbx=np.asarray(lbx),
-        ubx=np.asarray(ubx),
-        lbg=np.asarray(lbg),
-        ubg=np.asarray(ubg),
+        lbx=np.asarray(program.lbx),
+        ubx=np.asarray(program.ubx),
+        lbg=np.asarray(program.lbg),
+        ubg=np.asarray(program.ubg),
         layout=layout,
-        n_variables=len(lbx),
-        constraint_names=tuple(names),
-        constraint_stages=tuple(stages),
+        n_variables=len(program.lbx),
+        constraint_names=tuple(program.names),
+        constraint_stages=tuple(program.stages),
         compiled=compiled,
     )

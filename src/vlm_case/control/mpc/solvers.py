@@ -40,82 +40,92 @@ def make_solver(
         return solver, False
 
 
-def solver_options(
+def _fatrop_options(config: MpcConfig, equality: list[bool]) -> dict[str, Any]:
+    """fatrop: the stage structure detected from the rows (``equality`` marks the dynamics)."""
+    return {
+        "expand": True,
+        "structure_detection": "auto",
+        "equality": equality,
+        "print_time": False,
+        "calc_lam_p": False,
+        "fatrop": {
+            "print_level": 0,
+            "max_iter": config.max_iterations,
+            "tol": config.tolerance,
+            "mu_init": config.mu_init,
+        },
+    }
+
+
+def _gauss_newton_hessian(
+    config: MpcConfig, residual: Any, circle: tuple[list[int], Any] | None, nlp: dict[str, Any]
+) -> ca.Function:
+    """The RTI QP's Hessian: 2 J_r^T J_r of the cost residuals (positive semi-definite), plus
+    the friction circle's curvature in generalised Gauss-Newton form where it is enabled."""
+    decision = nlp["x"]
+    jacobian = ca.jacobian(residual, decision)
+    objective_weight = ca.SX.sym("lam_f")
+    multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
+    hessian = 2.0 * objective_weight * (jacobian.T @ jacobian)
+    if circle is not None and config.rti_circle_weight_cap > 0.0:
+        # Generalised Gauss-Newton on the circle rows q_1^2 + q_2^2 - r^2 <= 0: each adds
+        # 2 max(lambda, 0) J_q^T J_q, positive semi-definite, so the QP stays convex.
+        rows, terms = circle
+        bounded = ca.fmin(ca.fmax(multipliers[rows], 0.0), config.rti_circle_weight_cap)
+        weights = ca.repmat(bounded.T, 2, 1).reshape((-1, 1))
+        circle_jacobian = ca.jacobian(terms, decision)
+        hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
+    return ca.Function(
+        "gauss_newton",
+        [decision, nlp["p"], objective_weight, multipliers],
+        [hessian],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
+
+
+def _rti_options(
     config: MpcConfig,
-    equality: list[bool],
     stage_rows: list[int],
     residual: Any,
     circle: tuple[list[int], Any] | None,
     nlp: dict[str, Any],
-) -> tuple[str, dict[str, Any]]:
-    """The CasADi plugin and its options for the configured solver."""
+) -> dict[str, Any]:
+    """Real-time iteration: one SQP step per control step from the shifted previous solution;
+    HPIPM's Riccati-based interior point solves the Gauss-Newton QP, with the stage
+    structure spelled out."""
     n = config.horizon_steps
-    if config.solver is SolverKind.FATROP:
-        return "fatrop", {
-            "expand": True,
-            "structure_detection": "auto",
-            "equality": equality,
-            "print_time": False,
-            "calc_lam_p": False,
-            "fatrop": {
-                "print_level": 0,
-                "max_iter": config.max_iterations,
-                "tol": config.tolerance,
-                "mu_init": config.mu_init,
-            },
-        }
-    if config.solver is SolverKind.RTI:
-        # Real-time iteration: one SQP step per control step from the shifted previous
-        # solution. The QP uses a Gauss-Newton Hessian (positive semi-definite): 2 J_r^T J_r
-        # of the cost residuals, optionally plus the friction circle's term below. HPIPM's
-        # Riccati-based interior point solves it; it needs the stage structure spelled out.
-        decision = nlp["x"]
-        jacobian = ca.jacobian(residual, decision)
-        objective_weight = ca.SX.sym("lam_f")
-        multipliers = ca.SX.sym("lam_g", nlp["g"].size1())
-        hessian = 2.0 * objective_weight * (jacobian.T @ jacobian)
-        if circle is not None and config.rti_circle_weight_cap > 0.0:
-            # Generalised Gauss-Newton on the circle rows q_1^2 + q_2^2 - r^2 <= 0: each adds
-            # 2 max(lambda, 0) J_q^T J_q, positive semi-definite, so the QP stays convex.
-            rows, terms = circle
-            bounded = ca.fmin(ca.fmax(multipliers[rows], 0.0), config.rti_circle_weight_cap)
-            weights = ca.repmat(bounded.T, 2, 1).reshape((-1, 1))
-            circle_jacobian = ca.jacobian(terms, decision)
-            hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
-        gauss_newton = ca.Function(
-            "gauss_newton",
-            [decision, nlp["p"], objective_weight, multipliers],
-            [hessian],
-            ["x", "p", "lam_f", "lam_g"],
-            ["hess_gamma_x_x"],
-        )
-        return "sqpmethod", {
-            "hess_lag": gauss_newton,
-            "expand": True,
-            "qpsol": "hpipm",
-            "max_iter": 1,
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "print_time": False,
-            "calc_lam_p": False,
+    return {
+        "hess_lag": _gauss_newton_hessian(config, residual, circle, nlp),
+        "expand": True,
+        "qpsol": "hpipm",
+        "max_iter": 1,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        "calc_lam_p": False,
+        "error_on_fail": False,
+        "convexify_strategy": "regularize",
+        "convexify_margin": 1e-6,  # only lifts the singular directions of J^T J
+        "qpsol_options": {
+            "N": n,
+            "nx": [NX] * (n + 1),
+            "nu": [NU] * n + [0],
+            "ng": stage_rows,
             "error_on_fail": False,
-            "convexify_strategy": "regularize",
-            "convexify_margin": 1e-6,  # only lifts the singular directions of J^T J
-            "qpsol_options": {
-                "N": n,
-                "nx": [NX] * (n + 1),
-                "nu": [NU] * n + [0],
-                "ng": stage_rows,
-                "error_on_fail": False,
-                "hpipm": {
-                    "iter_max": config.qp_max_iterations,
-                    "mode": config.qp_mode,
-                    "warm_start": 1,
-                },
+            "hpipm": {
+                "iter_max": config.qp_max_iterations,
+                "mode": config.qp_mode,
+                "warm_start": 1,
             },
-        }
-    return "ipopt", {
+        },
+    }
+
+
+def _ipopt_options(config: MpcConfig) -> dict[str, Any]:
+    """IPOPT, the converged reference: primal and dual warm start, a wall-time cap."""
+    return {
         "expand": True,
         "print_time": False,
         "calc_lam_p": False,
@@ -131,6 +141,22 @@ def solver_options(
             "warm_start_mult_bound_push": 1e-6,
         },
     }
+
+
+def solver_options(
+    config: MpcConfig,
+    equality: list[bool],
+    stage_rows: list[int],
+    residual: Any,
+    circle: tuple[list[int], Any] | None,
+    nlp: dict[str, Any],
+) -> tuple[str, dict[str, Any]]:
+    """The CasADi plugin and its options for the configured solver."""
+    if config.solver is SolverKind.FATROP:
+        return "fatrop", _fatrop_options(config, equality)
+    if config.solver is SolverKind.RTI:
+        return "sqpmethod", _rti_options(config, stage_rows, residual, circle, nlp)
+    return "ipopt", _ipopt_options(config)
 
 
 def _compiled(solver: ca.Function, plugin: str, options: dict[str, Any]) -> ca.Function:

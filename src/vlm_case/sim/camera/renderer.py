@@ -22,27 +22,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.sim.camera import shaders
-from vlm_case.sim.camera.appearance import MAX_SURFACE_SPANS, Appearance
+from vlm_case.sim.camera.appearance import Appearance
 from vlm_case.sim.camera.mount import (
     CameraMount,
     CameraPose,
     camera_pose,
-    projection_matrix,
-    view_matrix,
 )
-from vlm_case.sim.camera.scene import (
-    LAMP_HEIGHT_M,
-    SceneGeometry,
-    SceneLayout,
-    build_scene,
-)
+from vlm_case.sim.camera.scene import SceneGeometry, SceneLayout, build_scene
+from vlm_case.sim.camera.uniforms import post_defines, post_uniforms, scene_defines, scene_uniforms
 from vlm_case.sim.route import Route
 from vlm_case.validation import InvalidInputError, UnavailableError
 
 MAX_SIZE_PX = 4096
-LOW_BEAM = (math.radians(-4.0), 32.0)
-HIGH_BEAM = (math.radians(-0.8), 110.0)
-"""Headlight aim (pitch) and reach (m)."""
 
 
 class RendererUnavailableError(UnavailableError):
@@ -191,90 +182,35 @@ class Renderer:
             layout: lanes and roadside (default: one lane either side, no guard rails).
             seed: places the roadside objects.
         """
-        for name, value in (
-            ("s_m", s_m),
-            ("lateral_offset_m", lateral_offset_m),
-            ("heading_error_rad", heading_error_rad),
-        ):
-            if not math.isfinite(value):
-                raise InvalidInputError(f"{name}: must be finite, got {value}")
-        if not float(route.s_m[0]) <= s_m <= route.end_s_m:
-            raise InvalidInputError(
-                f"s_m: {s_m} is outside the route [{route.s_m[0]:.1f}, {route.end_s_m:.1f}] m"
-            )
+        # 1. The ego's pose on the route, checked; the camera's pose from it.
+        _check_pose(route, s_m, lateral_offset_m, heading_error_rad)
         layout = layout if layout is not None else SceneLayout()
-        a = appearance
         pose = camera_pose(
-            route, s_m, lateral_offset_m, heading_error_rad, self.mount, a.jitter_rad
+            route, s_m, lateral_offset_m, heading_error_rad, self.mount, appearance.jitter_rad
         )
+        # 2. The geometry around it, and the shaders' inputs.
         geometry = build_scene(
             route,
             s_m,
             layout,
             seed,
-            a.roadside_density,
-            a.streetlight_spacing_m,
+            appearance.roadside_density,
+            appearance.streetlight_spacing_m,
             lead_s_m=lead_s_m,
-            lead_rgb=a.lead_rgb,
+            lead_rgb=appearance.lead_rgb,
         )
-        defines = tuple(
-            name
-            for name, on in (
-                ("WET", a.wetness > 0.05),
-                ("SNOW", a.snow > 0.0),
-                ("HEADLIGHTS", a.headlight > 0.0),
-                ("STREETLIGHTS", a.streetlight > 0.0),
-            )
-            if on
+        uniforms = scene_uniforms(
+            route, s_m, lateral_offset_m, pose, layout, appearance, self.mount, self.aspect
         )
-        view_proj = projection_matrix(self.mount, self.width_px / self.height_px) @ view_matrix(
-            pose
-        )
-        width = float(route.lane_width_at(s_m))
-        aim, reach = HIGH_BEAM if a.headlight_high else LOW_BEAM
-        head_direction = np.array(
-            [
-                math.cos(pose.yaw_rad) * math.cos(aim),
-                math.sin(pose.yaw_rad) * math.cos(aim),
-                math.sin(aim),
-            ]
-        )
-        uniforms: dict[str, Any] = {
-            "u_view_proj": tuple(view_proj.T.ravel()),
-            "u_camera": tuple(pose.position),
-            "u_camera_route": (s_m + self.mount.forward_m, lateral_offset_m, pose.z_m),
-            "u_sun_direction": a.sun_direction,
-            "u_sun_rgb": a.sun_rgb,
-            "u_ambient_rgb": a.ambient_rgb,
-            "u_sky_zenith": a.sky_zenith_rgb,
-            "u_sky_horizon": a.sky_horizon_rgb,
-            "u_asphalt": a.asphalt_rgb,
-            "u_verge": a.verge_rgb,
-            "u_lane_width": width,
-            "u_edge_lines": (float(-layout.lanes_right), float(1 + layout.lanes_left)),
-            "u_seed": a.texture_seed,
-            "u_wetness": a.wetness,
-            "u_puddles": a.puddles,
-            "u_snow": a.snow,
-            "u_snow_spans": _span_uniform(a.snow_spans_m),
-            "u_snow_span_count": len(a.snow_spans_m),
-            "u_wet_spans": _span_uniform(a.wet_spans_m),
-            "u_wet_span_count": len(a.wet_spans_m),
-            "u_head_position": tuple(pose.position - np.array([0.0, 0.0, 0.9])),
-            "u_head_direction": tuple(head_direction),
-            "u_head": (a.headlight, reach),
-            "u_street": (
-                a.streetlight,
-                a.streetlight_spacing_m,
-                layout.lamp_offset_m(width),
-                LAMP_HEIGHT_M,
-            ),
-            "u_street_rgb": a.streetlight_rgb,
-            "u_tail": a.tail_lights,
-        }
-        with self._ctx:  # several renderers may live in one process: make ours current
-            image = self._draw(geometry, defines, uniforms, a, pose)
+        # 3. Both passes, with the context current (several renderers may live in one process).
+        with self._ctx:
+            image = self._draw(geometry, scene_defines(appearance), uniforms, appearance, pose)
         return Frame(image=image, pose=pose, mount=self.mount)
+
+    @property
+    def aspect(self) -> float:
+        """Width over height of the images."""
+        return self.width_px / self.height_px
 
     def _draw(
         self,
@@ -286,34 +222,53 @@ class Renderer:
     ) -> NDArray[np.uint8]:
         """Both passes and the read-back (the context must be current)."""
         ctx, mgl = self._ctx, self._moderngl
-        right, up, forward = pose.basis()
         self._scene_target.use()
         ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(mgl.DEPTH_TEST)
         # Near occluders first, terrain last: the depth test then rejects hidden fragments early.
+        self._draw_boxes(geometry, defines, uniforms)
+        self._draw_ribbons(geometry, defines, uniforms)
+        ctx.disable(mgl.DEPTH_TEST)
+        self._post_pass(a, pose)
+        data = self._output_target.read(components=3, alignment=1)
+        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height_px, self.width_px, 3)
+        return np.ascontiguousarray(image[::-1])
+
+    def _draw_boxes(
+        self, geometry: SceneGeometry, defines: tuple[str, ...], uniforms: dict[str, Any]
+    ) -> None:
+        """The scene pass's instanced boxes (trees, poles, lamps, rails, the lead)."""
+        ctx, mgl = self._ctx, self._moderngl
         boxes = self._upload("boxes", geometry.boxes.tobytes())
-        if len(geometry.boxes):
-            box_program = self._program("box", defines)
-            _set_uniforms(box_program, uniforms)
-            attributes = (
-                ("in_centre", 3),
-                ("in_size", 3),
-                ("in_yaw", 1),
-                ("in_rgb", 3),
-                ("in_glow", 1),
-                ("in_base_route", 2),
-            )
-            box_array = self._vertex_array(
-                ("box", defines),
-                lambda: ctx.vertex_array(
-                    box_program,
-                    [
-                        (self._cube, "3f 3f", "in_corner", "in_face_normal"),
-                        _layout(box_program, boxes, attributes),
-                    ],
-                ),
-            )
-            box_array.render(mgl.TRIANGLES, instances=len(geometry.boxes))
+        if not len(geometry.boxes):
+            return
+        box_program = self._program("box", defines)
+        _set_uniforms(box_program, uniforms)
+        attributes = (
+            ("in_centre", 3),
+            ("in_size", 3),
+            ("in_yaw", 1),
+            ("in_rgb", 3),
+            ("in_glow", 1),
+            ("in_base_route", 2),
+        )
+        box_array = self._vertex_array(
+            ("box", defines),
+            lambda: ctx.vertex_array(
+                box_program,
+                [
+                    (self._cube, "3f 3f", "in_corner", "in_face_normal"),
+                    _layout(box_program, boxes, attributes),
+                ],
+            ),
+        )
+        box_array.render(mgl.TRIANGLES, instances=len(geometry.boxes))
+
+    def _draw_ribbons(
+        self, geometry: SceneGeometry, defines: tuple[str, ...], uniforms: dict[str, Any]
+    ) -> None:
+        """The scene pass's ribbons along the route (road, lanes, verges) and the terrain."""
+        ctx, mgl = self._ctx, self._moderngl
         ribbon_program = self._program("ribbon", defines)
         _set_uniforms(ribbon_program, uniforms)
         vertices = self._upload("ribbon", geometry.ribbon_vertices.tobytes())
@@ -328,52 +283,37 @@ class Renderer:
             ),
         )
         ribbon.render(mgl.TRIANGLES, vertices=len(geometry.ribbon_indices))
-        ctx.disable(mgl.DEPTH_TEST)
-        post_defines = tuple(
-            name
-            for name, on in (
-                ("FOG", a.fog_extinction_per_m > 0.0),
-                ("RAIN", a.rain > 0.0),
-                ("SUN", a.sun_direction[2] > 0.0 and max(a.sun_rgb) > 0.0),
-            )
-            if on
-        )
-        post = self._program("post", post_defines)
-        tan_x = math.tan(math.radians(self.mount.fov_deg) / 2.0)
-        _set_uniforms(
-            post,
-            {
-                "u_size": (float(self.width_px), float(self.height_px)),
-                "u_right": tuple(right),
-                "u_up": tuple(up),
-                "u_forward": tuple(forward),
-                "u_tan_half_fov": (tan_x, tan_x * self.height_px / self.width_px),
-                "u_sky_zenith": a.sky_zenith_rgb,
-                "u_sky_horizon": a.sky_horizon_rgb,
-                "u_sun_direction": a.sun_direction,
-                "u_sun_rgb": a.sun_rgb,
-                "u_fog_rgb": a.fog_rgb,
-                "u_fog": (a.fog_extinction_per_m, a.fog_start_m),
-                "u_veil": 0.04
-                * a.headlight
-                * float(a.night)
-                * min(a.fog_extinction_per_m / 0.02, 1.0),
-                "u_rain": a.rain,
-                "u_seed": a.texture_seed,
-                "u_exposure": a.exposure,
-                "u_scene": 0,
-            },
-        )
+
+    def _post_pass(self, a: Appearance, pose: CameraPose) -> None:
+        """Sky, fog, rain, exposure and tone from the scene pass into the 8-bit target."""
+        ctx, mgl = self._ctx, self._moderngl
+        defines = post_defines(a)
+        post = self._program("post", defines)
+        _set_uniforms(post, post_uniforms(a, pose, self.mount, (self.width_px, self.height_px)))
         self._output_target.use()
         self._scene_texture.use(0)
         quad = self._vertex_array(
-            ("post", post_defines),
+            ("post", defines),
             lambda: ctx.vertex_array(post, [(self._corners, "2f", "in_corner")]),
         )
         quad.render(mgl.TRIANGLES)
-        data = self._output_target.read(components=3, alignment=1)
-        image = np.frombuffer(data, dtype=np.uint8).reshape(self.height_px, self.width_px, 3)
-        return np.ascontiguousarray(image[::-1])
+
+
+def _check_pose(
+    route: Route, s_m: float, lateral_offset_m: float, heading_error_rad: float
+) -> None:
+    """Refuse a pose that is not finite or not on the route."""
+    for name, value in (
+        ("s_m", s_m),
+        ("lateral_offset_m", lateral_offset_m),
+        ("heading_error_rad", heading_error_rad),
+    ):
+        if not math.isfinite(value):
+            raise InvalidInputError(f"{name}: must be finite, got {value}")
+    if not float(route.s_m[0]) <= s_m <= route.end_s_m:
+        raise InvalidInputError(
+            f"s_m: {s_m} is outside the route [{route.s_m[0]:.1f}, {route.end_s_m:.1f}] m"
+        )
 
 
 def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) -> tuple[Any, ...]:
@@ -386,14 +326,6 @@ def _layout(program: Any, buffer: Any, attributes: tuple[tuple[str, int], ...]) 
         else:
             formats.append(f"{4 * floats}x")
     return (buffer, " ".join(formats) + "/i", *names)
-
-
-def _span_uniform(spans: tuple[tuple[float, float], ...]) -> list[tuple[float, float]]:
-    """Stretches as the shader's four (from, to) pairs: padded, infinities as +-1e9 m."""
-    if len(spans) > MAX_SURFACE_SPANS:
-        raise ValueError(f"at most {MAX_SURFACE_SPANS} stretches of one surface, got {len(spans)}")
-    padding = [(0.0, 0.0)] * (MAX_SURFACE_SPANS - len(spans))
-    return [(max(start, -1e9), min(end, 1e9)) for start, end in spans] + padding
 
 
 def _set_uniforms(program: Any, values: dict[str, Any]) -> None:

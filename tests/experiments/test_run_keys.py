@@ -1,0 +1,67 @@
+"""Run keys are stable: the paper's catalogue and the studies plan the runs they planned before
+the package was reorganised, and configurations saved by earlier runs still load.
+
+A key digests a run's scenario, resolved configuration (by field name) and seed with
+``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
+were. The pinned values below were computed with the code of 61d082a (before the layout
+changed); a deliberate change of what a run records bumps ``RESULTS_VERSION`` and these pins
+with it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from vlm_case.analysis.reproduce import reproduce_runs
+from vlm_case.config import VlmCaseConfig, dump_config, load_config
+from vlm_case.experiments.runs import RESULTS_VERSION
+from vlm_case.experiments.studies import friction, perception, transitions
+from vlm_case.scenarios.paper import Group
+
+DATA = Path(__file__).parent.parent / "data"
+
+PINNED: dict[str, tuple[int, str, str]] = {
+    # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
+    "reproduce": (846, "73c3fc42b6403bd5bd89267f", "d4e48cacbbce4ea1"),
+    "reproduce_quick": (76, "1cb41287830310d588d91c7b", "7fcd5efd138e3863"),
+    "perception": (684, "73bfa2289a482304e9311746", "64db7a31a3f10332"),
+    "transitions": (144, "71433c708351ec9344311b94", "b73df8502b2fb3e2"),
+    "friction": (168, "e3adda3eb1ec7239dd0d3a5f", "470ee28a3b1b2b44"),
+}
+
+
+def _planned_keys(plan: str) -> list[str]:
+    config = VlmCaseConfig()
+    if plan == "reproduce":
+        return [run.key for run in reproduce_runs(config, quick=False)]
+    if plan == "reproduce_quick":
+        return [run.key for run in reproduce_runs(config, quick=True)]
+    study = {"perception": perception, "transitions": transitions, "friction": friction}[plan]
+    seeds = (0,) if plan == "perception" else (0, 1, 2)  # the command line's defaults
+    return [item.run.key for item in study.plan_study(config, seeds, False)]
+
+
+@pytest.mark.parametrize("plan", sorted(PINNED))
+def test_the_planned_run_keys_are_those_of_before(plan: str) -> None:
+    assert RESULTS_VERSION == 1  # the pins belong to this version
+    keys = _planned_keys(plan)
+    runs, first, digest = PINNED[plan]
+    assert len(keys) == runs
+    assert keys[0] == first
+    assert hashlib.sha256(" ".join(keys).encode()).hexdigest()[:16] == digest
+
+
+@pytest.mark.parametrize("name", ["stored_run_case_mpc.yaml", "stored_run_friction_estimate.yaml"])
+def test_a_config_saved_by_an_earlier_run_still_loads_unchanged(name: str) -> None:
+    # Saved by `vlm-case run` at 61d082a; the tree's shape is part of every run's key.
+    path = DATA / name
+    config = load_config(path)
+    assert dump_config(config) == path.read_text(encoding="utf-8")
+
+
+def test_the_old_name_of_the_lead_braking_group_still_selects_it() -> None:
+    assert Group("lead_brake") is Group.LEAD_BRAKING
+    assert Group("lead_braking") is Group.LEAD_BRAKING
