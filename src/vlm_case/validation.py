@@ -2,6 +2,8 @@
 
 Parameters in vlm-case are frozen dataclasses that validate themselves in ``__post_init__``
 with the helpers below, so a bad value is reported with the name of the field that holds it.
+A field's own range is declared with it (``speed_mps: float = positive(20.0)``) and checked
+by :func:`check_fields`; checks across fields stay in ``__post_init__``.
 :func:`from_mapping` builds such a dataclass (recursively) from a plain mapping, the shape
 YAML gives, and rejects unknown keys instead of ignoring them: a typo in a config file is an
 error, never a silently used default.
@@ -14,7 +16,7 @@ import enum
 import math
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -79,6 +81,84 @@ def require_in_range(
         right = "]" if high_inclusive else ")"
         raise ConfigError(f"{name}: must be in {left}{low}, {high}{right}, got {value!r}")
     return number
+
+
+FieldCheck = Callable[[str, Any], Any]
+"""A field's check: called with the field's name and value, raises :class:`ConfigError`."""
+
+
+def _checked(default: Any, check: FieldCheck) -> Any:
+    """A dataclass field with ``default`` whose value :func:`check_fields` checks."""
+    return dataclasses.field(default=default, metadata={"check": check})
+
+
+def positive(default: float) -> Any:
+    """A field that must hold a finite number > 0."""
+    return _checked(default, require_positive)
+
+
+def non_negative(default: float) -> Any:
+    """A field that must hold a finite number >= 0."""
+    return _checked(default, require_non_negative)
+
+
+def finite(default: float) -> Any:
+    """A field that must hold a finite number."""
+    return _checked(default, require_finite)
+
+
+def within(
+    default: float,
+    low: float,
+    high: float,
+    *,
+    low_inclusive: bool = True,
+    high_inclusive: bool = True,
+) -> Any:
+    """A field that must hold a number between ``low`` and ``high`` (ends as given)."""
+
+    def check(name: str, value: Any) -> float:
+        return require_in_range(
+            name, value, low, high, low_inclusive=low_inclusive, high_inclusive=high_inclusive
+        )
+
+    return _checked(default, check)
+
+
+def require_flag(name: str, value: Any) -> bool:
+    """Return ``value`` if it is a bool (YAML's true or false)."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name}: expected true or false, got {value!r}")
+    return value
+
+
+def flag(default: bool) -> Any:
+    """A field that must hold true or false."""
+    return _checked(default, require_flag)
+
+
+def count(default: int, low: int, high: int | None = None) -> Any:
+    """A field that must hold an integer (not a bool) of at least ``low`` (and at most
+    ``high``)."""
+
+    def check(name: str, value: Any) -> int:
+        span = f">= {low}" if high is None else f"in {low}..{high}"
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name}: expected an integer {span}, got {value!r}")
+        if value < low or (high is not None and value > high):
+            raise ConfigError(f"{name}: expected an integer {span}, got {value!r}")
+        return value
+
+    return _checked(default, check)
+
+
+def check_fields(instance: Any) -> None:
+    """Check every field of a dataclass declared with a check (:func:`positive`,
+    :func:`within`, ...), in declaration order; the first bad one raises, naming it."""
+    for item in dataclasses.fields(instance):
+        check = item.metadata.get("check")
+        if check is not None:
+            check(item.name, getattr(instance, item.name))
 
 
 def from_mapping(cls: type[T], data: Any, *, path: str = "") -> T:

@@ -20,9 +20,12 @@ from vlm_case.context.labels import RoadSurface
 from vlm_case.estimation.config import FrictionEstimateConfig
 from vlm_case.validation import (
     ConfigError,
+    check_fields,
+    flag,
+    non_negative,
+    positive,
     require_in_range,
-    require_non_negative,
-    require_positive,
+    within,
 )
 
 BACKEND_NAMES = ("oracle", "surrogate", "classifier", "openai", "transformers")
@@ -48,18 +51,15 @@ class SafeguardConfig:
             stale one gives way to must always be relaxed from with confirmation.
     """
 
-    enabled: bool = True
+    enabled: bool = flag(True)
     relax_confirmations: int = 2
-    relax_min_confidence: float = 0.0
-    confirm_first_answer: bool = False
+    relax_min_confidence: float = within(0.0, 0.0, 1.0)
+    confirm_first_answer: bool = flag(False)
 
     def __post_init__(self) -> None:
-        for name in ("enabled", "confirm_first_answer"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name}: expected true or false, got {getattr(self, name)!r}")
+        check_fields(self)
         if isinstance(self.relax_confirmations, bool) or self.relax_confirmations < 1:
             raise ConfigError(f"relax_confirmations: must be >= 1, got {self.relax_confirmations}")
-        require_in_range("relax_min_confidence", self.relax_min_confidence, 0.0, 1.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,13 +96,13 @@ class ContextConfig:
     """
 
     backend: str = "classifier"
-    period_s: float = 2.0
-    realtime: bool = False
-    staleness_limit_s: float = 6.0
-    answer_timeout_s: float = 30.0
-    oracle_latency_s: float = 0.0
-    oracle_lookahead_m: float = 0.0
-    classifier_latency_s: float = 0.02
+    period_s: float = positive(2.0)
+    realtime: bool = flag(False)
+    staleness_limit_s: float = positive(6.0)
+    answer_timeout_s: float = positive(30.0)
+    oracle_latency_s: float = non_negative(0.0)
+    oracle_lookahead_m: float = within(0.0, 0.0, 1000.0)
+    classifier_latency_s: float = non_negative(0.02)
     safeguard: SafeguardConfig = field(default_factory=SafeguardConfig)
     friction_estimate: FrictionEstimateConfig = field(default_factory=FrictionEstimateConfig)
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
@@ -111,30 +111,22 @@ class ContextConfig:
     transformers: TransformersConfig = field(default_factory=TransformersConfig)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.backend not in BACKEND_NAMES:
             known = ", ".join(sorted(BACKEND_NAMES))
             raise ConfigError(f"backend: unknown context backend {self.backend!r}; known: {known}")
-        require_positive("period_s", self.period_s)
-        require_positive("staleness_limit_s", self.staleness_limit_s)
-        require_positive("answer_timeout_s", self.answer_timeout_s)
-        require_non_negative("oracle_latency_s", self.oracle_latency_s)
-        require_in_range("oracle_lookahead_m", self.oracle_lookahead_m, 0.0, 1000.0)
-        require_non_negative("classifier_latency_s", self.classifier_latency_s)
-        if not isinstance(self.realtime, bool):
-            raise ConfigError(f"realtime: expected true or false, got {self.realtime!r}")
 
 
 @dataclass(frozen=True, slots=True)
 class FrictionTableConfig:
     """Friction coefficient per road-surface label (paper: 0.8 / 0.4 / 0.2)."""
 
-    dry: float = 0.8
-    wet: float = 0.4
-    snow: float = 0.2
+    dry: float = within(0.8, 0.0, 1.0, low_inclusive=False)
+    wet: float = within(0.4, 0.0, 1.0, low_inclusive=False)
+    snow: float = within(0.2, 0.0, 1.0, low_inclusive=False)
 
     def __post_init__(self) -> None:
-        for name in ("dry", "wet", "snow"):
-            require_in_range(name, getattr(self, name), 0.0, 1.0, low_inclusive=False)
+        check_fields(self)
         if not self.dry >= self.wet >= self.snow:
             raise ConfigError(
                 f"friction: expected dry >= wet >= snow, got {self.dry}, {self.wet}, {self.snow}"

@@ -9,9 +9,11 @@ from dataclasses import dataclass, field
 from vlm_case.constants import GRAVITY_MPS2
 from vlm_case.validation import (
     ConfigError,
-    require_in_range,
-    require_non_negative,
-    require_positive,
+    check_fields,
+    flag,
+    non_negative,
+    positive,
+    within,
 )
 
 
@@ -30,14 +32,12 @@ class SmoothingConfig:
         accel_mps2: width, in m/s^2, for the braking minimum and the square-root floors.
     """
 
-    speed_mps: float = 0.0
-    trig: float = 0.0
-    accel_mps2: float = 0.0
+    speed_mps: float = non_negative(0.0)
+    trig: float = non_negative(0.0)
+    accel_mps2: float = non_negative(0.0)
 
     def __post_init__(self) -> None:
-        require_non_negative("speed_mps", self.speed_mps)
-        require_non_negative("trig", self.trig)
-        require_non_negative("accel_mps2", self.accel_mps2)
+        check_fields(self)
 
     @property
     def is_exact(self) -> bool:
@@ -81,54 +81,28 @@ class EnvelopeConfig:
         smoothing: widths of smooth approximations (exact by default).
     """
 
-    response_time_lon_s: float = 0.5
-    response_accel_mps2: float = 1.5
-    lead_max_brake_mps2: float = 6.0
-    max_brake_mps2: float = 8.0
-    margin_base_m: float = 5.0
-    margin_headway_s: float = 1.5
-    margin_exponent: float = 0.5
-    standstill_gap_m: float = 3.0
-    friction_margin: float = 0.85
-    response_time_lat_s: float = 0.3
-    wheelbase_m: float = 2.875
-    vehicle_length_m: float = 4.7
-    vehicle_width_m: float = 1.9
-    gravity_mps2: float = GRAVITY_MPS2
-    braking_floor_mps2: float = 0.1
-    lateral_response_floor_mps2: float = 0.1
-    anticipation_braking_share: float = 0.8
-    limit_braking_to_lead: bool = True
+    response_time_lon_s: float = non_negative(0.5)
+    response_accel_mps2: float = non_negative(1.5)
+    lead_max_brake_mps2: float = positive(6.0)
+    max_brake_mps2: float = positive(8.0)
+    margin_base_m: float = non_negative(5.0)
+    margin_headway_s: float = non_negative(1.5)
+    margin_exponent: float = within(0.5, 0.0, 1.0, low_inclusive=False)
+    standstill_gap_m: float = non_negative(3.0)
+    friction_margin: float = within(0.85, 0.0, 1.0, low_inclusive=False)
+    response_time_lat_s: float = non_negative(0.3)
+    wheelbase_m: float = positive(2.875)
+    vehicle_length_m: float = positive(4.7)
+    vehicle_width_m: float = positive(1.9)
+    gravity_mps2: float = positive(GRAVITY_MPS2)
+    braking_floor_mps2: float = positive(0.1)
+    lateral_response_floor_mps2: float = positive(0.1)
+    anticipation_braking_share: float = within(0.8, 0.0, 1.0, low_inclusive=False)
+    limit_braking_to_lead: bool = flag(True)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
 
     def __post_init__(self) -> None:
-        require_non_negative("response_time_lon_s", self.response_time_lon_s)
-        require_non_negative("response_accel_mps2", self.response_accel_mps2)
-        require_positive("lead_max_brake_mps2", self.lead_max_brake_mps2)
-        require_positive("max_brake_mps2", self.max_brake_mps2)
-        require_non_negative("margin_base_m", self.margin_base_m)
-        require_non_negative("margin_headway_s", self.margin_headway_s)
-        require_in_range("margin_exponent", self.margin_exponent, 0.0, 1.0, low_inclusive=False)
-        require_non_negative("standstill_gap_m", self.standstill_gap_m)
-        require_in_range("friction_margin", self.friction_margin, 0.0, 1.0, low_inclusive=False)
-        require_non_negative("response_time_lat_s", self.response_time_lat_s)
-        require_positive("wheelbase_m", self.wheelbase_m)
-        require_positive("vehicle_length_m", self.vehicle_length_m)
-        require_positive("vehicle_width_m", self.vehicle_width_m)
-        require_positive("gravity_mps2", self.gravity_mps2)
-        require_positive("braking_floor_mps2", self.braking_floor_mps2)
-        require_positive("lateral_response_floor_mps2", self.lateral_response_floor_mps2)
-        require_in_range(
-            "anticipation_braking_share",
-            self.anticipation_braking_share,
-            0.0,
-            1.0,
-            low_inclusive=False,
-        )
-        if not isinstance(self.limit_braking_to_lead, bool):
-            raise ConfigError(
-                f"limit_braking_to_lead: expected true or false, got {self.limit_braking_to_lead!r}"
-            )
+        check_fields(self)
         if not isinstance(self.smoothing, SmoothingConfig):
             raise ConfigError(f"smoothing: expected SmoothingConfig, got {self.smoothing!r}")
         if self.braking_floor_mps2 > min(self.max_brake_mps2, self.lead_max_brake_mps2):

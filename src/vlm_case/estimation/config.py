@@ -10,10 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vlm_case.validation import (
-    ConfigError,
-    require_in_range,
-    require_non_negative,
-    require_positive,
+    check_fields,
+    flag,
+    non_negative,
+    positive,
+    within,
 )
 
 
@@ -43,33 +44,18 @@ class FrictionEstimateConfig:
             imu_noise_mps2: the sensors' noise stds (the side slip: an ESC observer's).
     """
 
-    enabled: bool = False
-    confidence: float = 0.95
-    model_error: float = 0.01
-    min_force: float = 0.1
-    error_correlation_s: float = 0.5
-    drift_per_sqrt_m: float = 0.01
-    min_speed_mps: float = 5.0
-    speed_noise_mps: float = 0.02
-    wheel_speed_noise_radps: float = 0.02
-    yaw_rate_noise_radps: float = 0.002
-    side_slip_noise_rad: float = 0.005
-    imu_noise_mps2: float = 0.05
+    enabled: bool = flag(False)
+    confidence: float = within(0.95, 0.5, 1.0, high_inclusive=False)
+    model_error: float = positive(0.01)
+    min_force: float = within(0.1, 0.0, 1.0)
+    error_correlation_s: float = positive(0.5)
+    drift_per_sqrt_m: float = positive(0.01)
+    min_speed_mps: float = positive(5.0)
+    speed_noise_mps: float = non_negative(0.02)
+    wheel_speed_noise_radps: float = non_negative(0.02)
+    yaw_rate_noise_radps: float = non_negative(0.002)
+    side_slip_noise_rad: float = non_negative(0.005)
+    imu_noise_mps2: float = non_negative(0.05)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"enabled: expected true or false, got {self.enabled!r}")
-        require_in_range("confidence", self.confidence, 0.5, 1.0, high_inclusive=False)
-        require_positive("model_error", self.model_error)
-        require_in_range("min_force", self.min_force, 0.0, 1.0)
-        require_positive("error_correlation_s", self.error_correlation_s)
-        require_positive("drift_per_sqrt_m", self.drift_per_sqrt_m)
-        require_positive("min_speed_mps", self.min_speed_mps)
-        for name in (
-            "speed_noise_mps",
-            "wheel_speed_noise_radps",
-            "yaw_rate_noise_radps",
-            "side_slip_noise_rad",
-            "imu_noise_mps2",
-        ):
-            require_non_negative(name, getattr(self, name))
+        check_fields(self)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.validation import check_fields, non_negative, positive
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,39 +31,20 @@ class LoopConfig:
         gap_noise_m, offset_noise_m, heading_noise_rad, speed_noise_mps: sensor noise stds.
     """
 
-    control_period_s: float = 0.05
-    plant_dt_s: float = 0.001
-    start_s_m: float = 10.0
-    start_gap_m: float = 30.0
-    preview_horizon_m: float = 300.0
-    preview_step_m: float = 5.0
-    timeout_factor: float = 3.0
-    failure_overrun_s: float = 3.0
-    offset_jitter_m: float = 0.05
-    spacing_jitter_m: float = 1.0
-    gap_noise_m: float = 0.1
-    offset_noise_m: float = 0.01
-    heading_noise_rad: float = 0.002
-    speed_noise_mps: float = 0.05
+    control_period_s: float = positive(0.05)
+    plant_dt_s: float = positive(0.001)
+    start_s_m: float = non_negative(10.0)
+    start_gap_m: float = non_negative(30.0)
+    preview_horizon_m: float = positive(300.0)
+    preview_step_m: float = positive(5.0)
+    timeout_factor: float = positive(3.0)
+    failure_overrun_s: float = non_negative(3.0)
+    offset_jitter_m: float = non_negative(0.05)
+    spacing_jitter_m: float = non_negative(1.0)
+    gap_noise_m: float = non_negative(0.1)
+    offset_noise_m: float = non_negative(0.01)
+    heading_noise_rad: float = non_negative(0.002)
+    speed_noise_mps: float = non_negative(0.05)
 
     def __post_init__(self) -> None:
-        for name in (
-            "control_period_s",
-            "plant_dt_s",
-            "preview_horizon_m",
-            "preview_step_m",
-            "timeout_factor",
-        ):
-            require_positive(name, getattr(self, name))
-        for name in (
-            "failure_overrun_s",
-            "start_s_m",
-            "start_gap_m",
-            "offset_jitter_m",
-            "spacing_jitter_m",
-            "gap_noise_m",
-            "offset_noise_m",
-            "heading_noise_rad",
-            "speed_noise_mps",
-        ):
-            require_non_negative(name, getattr(self, name))
+        check_fields(self)

@@ -11,7 +11,12 @@ import math
 from dataclasses import dataclass
 
 from vlm_case.context.backends.config import TransformersConfig
-from vlm_case.validation import ConfigError, require_non_negative, require_positive
+from vlm_case.validation import (
+    ConfigError,
+    check_fields,
+    non_negative,
+    positive,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,12 +34,13 @@ class ClassifierTrainingConfig:
 
     epochs: int = 30
     batch_size: int = 64
-    learning_rate: float = 3e-3
-    weight_decay: float = 1e-4
+    learning_rate: float = positive(3e-3)
+    weight_decay: float = non_negative(1e-4)
     seed: int = 0
     threads: int = 0
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("epochs", "batch_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -43,8 +49,6 @@ class ClassifierTrainingConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ConfigError(f"{name}: expected an integer >= 0, got {value!r}")
-        require_positive("learning_rate", self.learning_rate)
-        require_non_negative("weight_decay", self.weight_decay)
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,20 +6,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vlm_case.context.labels import RoadSurface
-from vlm_case.validation import require_in_range
+from vlm_case.validation import check_fields, within
 
 
 @dataclass(frozen=True, slots=True)
 class SurfaceFrictionConfig:
     """The true tyre-road friction coefficient of each surface (CARLA's calibration)."""
 
-    dry: float = 0.8
-    wet: float = 0.4
-    snow: float = 0.2
+    dry: float = within(0.8, 0.0, 1.5, low_inclusive=False)
+    wet: float = within(0.4, 0.0, 1.5, low_inclusive=False)
+    snow: float = within(0.2, 0.0, 1.5, low_inclusive=False)
 
     def __post_init__(self) -> None:
-        for name in ("dry", "wet", "snow"):
-            require_in_range(name, getattr(self, name), 0.0, 1.5, low_inclusive=False)
+        check_fields(self)
 
     def of(self, surface: RoadSurface) -> float:
         """The friction coefficient of a surface."""

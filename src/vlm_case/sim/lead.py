@@ -22,7 +22,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vlm_case.constants import GRAVITY_MPS2
-from vlm_case.validation import require_in_range, require_non_negative, require_positive
+from vlm_case.validation import (
+    check_fields,
+    non_negative,
+    positive,
+    within,
+)
 
 
 class LeadProfile(enum.StrEnum):
@@ -55,27 +60,20 @@ class LeadSpec:
     """
 
     profile: LeadProfile = LeadProfile.CONSTANT_SPEED
-    speed_mps: float = 20.0
-    accel_mps2: float = 4.0
-    brake_mps2: float = 6.0
-    brake_trigger_fraction: float = 0.4
-    length_m: float = 4.7
+    speed_mps: float = non_negative(20.0)
+    accel_mps2: float = positive(4.0)
+    brake_mps2: float = positive(6.0)
+    brake_trigger_fraction: float = within(0.4, 0.0, 1.0)
+    length_m: float = positive(4.7)
     brake_model: LeadBrakeModel = LeadBrakeModel.FRICTION_LIMITED
-    friction_efficiency: float = 0.95
+    friction_efficiency: float = within(0.95, 0.0, 1.0, low_inclusive=False)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not isinstance(self.profile, LeadProfile):
             raise ValueError(f"profile: expected one of {', '.join(LeadProfile)}")
         if not isinstance(self.brake_model, LeadBrakeModel):
             raise ValueError(f"brake_model: expected one of {', '.join(LeadBrakeModel)}")
-        require_in_range(
-            "friction_efficiency", self.friction_efficiency, 0.0, 1.0, low_inclusive=False
-        )
-        require_non_negative("speed_mps", self.speed_mps)
-        require_positive("accel_mps2", self.accel_mps2)
-        require_positive("brake_mps2", self.brake_mps2)
-        require_in_range("brake_trigger_fraction", self.brake_trigger_fraction, 0.0, 1.0)
-        require_positive("length_m", self.length_m)
 
 
 def _uniform_dry(s_m: float) -> float:

@@ -10,11 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from vlm_case.validation import (
-    ConfigError,
-    require_finite,
+    check_fields,
+    finite,
+    flag,
+    non_negative,
+    positive,
     require_in_range,
-    require_non_negative,
-    require_positive,
+    within,
 )
 
 
@@ -70,66 +72,38 @@ class VehicleConfig:
     configuration tree.
     """
 
-    mass_kg: float = 1500.0
-    yaw_inertia_kgm2: float = 2600.0
-    cg_to_front_axle_m: float = 1.30
-    cg_to_rear_axle_m: float = 1.575
-    cg_height_m: float = 0.55
-    length_m: float = 4.7
-    width_m: float = 1.9
-    wheel_radius_m: float = 0.33
-    wheel_inertia_kgm2: float = 1.2
-    drive_front_share: float = 0.55
+    mass_kg: float = positive(1500.0)
+    yaw_inertia_kgm2: float = positive(2600.0)
+    cg_to_front_axle_m: float = positive(1.30)
+    cg_to_rear_axle_m: float = positive(1.575)
+    cg_height_m: float = non_negative(0.55)
+    length_m: float = positive(4.7)
+    width_m: float = positive(1.9)
+    wheel_radius_m: float = positive(0.33)
+    wheel_inertia_kgm2: float = positive(1.2)
+    drive_front_share: float = within(0.55, 0.0, 1.0)
     brake_front_share: float | None = None
-    accel_time_constant_s: float = 0.2
-    steer_time_constant_s: float = 0.05
-    steer_rate_max_radps: float = 0.7
-    steer_max_rad: float = 0.5
-    accel_max_mps2: float = 4.0
-    brake_max_mps2: float = 10.0
-    top_speed_mps: float = 60.0
-    traction_control: bool = True
-    abs_enabled: bool = False
-    traction_slip_threshold: float = 0.08
-    abs_peak_fraction: float = 1.0
-    slip_control_band: float = 0.05
-    slip_speed_floor_mps: float = 3.0
-    kinematic_blend_speed_mps: float = 0.2
-    kinematic_blend_width_mps: float = 0.05
+    accel_time_constant_s: float = positive(0.2)
+    steer_time_constant_s: float = positive(0.05)
+    steer_rate_max_radps: float = positive(0.7)
+    steer_max_rad: float = positive(0.5)
+    accel_max_mps2: float = positive(4.0)
+    brake_max_mps2: float = positive(10.0)
+    top_speed_mps: float = positive(60.0)
+    traction_control: bool = flag(True)
+    abs_enabled: bool = flag(False)
+    traction_slip_threshold: float = finite(0.08)
+    abs_peak_fraction: float = positive(1.0)
+    slip_control_band: float = positive(0.05)
+    slip_speed_floor_mps: float = positive(3.0)
+    kinematic_blend_speed_mps: float = positive(0.2)
+    kinematic_blend_width_mps: float = positive(0.05)
     tyre: TyreConfig = field(default_factory=TyreConfig)
 
     def __post_init__(self) -> None:
-        for name in (
-            "mass_kg",
-            "yaw_inertia_kgm2",
-            "cg_to_front_axle_m",
-            "cg_to_rear_axle_m",
-            "length_m",
-            "width_m",
-            "wheel_radius_m",
-            "wheel_inertia_kgm2",
-            "accel_time_constant_s",
-            "steer_time_constant_s",
-            "steer_rate_max_radps",
-            "steer_max_rad",
-            "accel_max_mps2",
-            "brake_max_mps2",
-            "top_speed_mps",
-            "slip_control_band",
-            "slip_speed_floor_mps",
-            "kinematic_blend_speed_mps",
-            "kinematic_blend_width_mps",
-        ):
-            require_positive(name, getattr(self, name))
-        require_non_negative("cg_height_m", self.cg_height_m)
-        require_in_range("drive_front_share", self.drive_front_share, 0.0, 1.0)
+        check_fields(self)
         if self.brake_front_share is not None:
             require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
-        require_finite("traction_slip_threshold", self.traction_slip_threshold)
-        require_positive("abs_peak_fraction", self.abs_peak_fraction)
-        for name in ("traction_control", "abs_enabled"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name}: expected true or false")
 
     @property
     def wheelbase_m(self) -> float:

@@ -9,9 +9,11 @@ from dataclasses import dataclass
 
 from vlm_case.validation import (
     ConfigError,
-    require_in_range,
-    require_non_negative,
-    require_positive,
+    check_fields,
+    flag,
+    non_negative,
+    positive,
+    within,
 )
 
 
@@ -45,28 +47,18 @@ class SurrogateConfig:
             ``fog_as_clear`` (a wrong weather reading is ``clear`` where the truth is not).
     """
 
-    road_surface_accuracy: float = 0.9943
-    weather_accuracy: float = 0.9981
-    time_of_day_accuracy: float = 1.0
-    illumination_accuracy: float = 0.9905
-    latency_mean_s: float = 1.24
-    latency_std_s: float = 0.1
-    latency_min_s: float = 0.2
-    confidence: float = 0.9
+    road_surface_accuracy: float = within(0.9943, 0.0, 1.0)
+    weather_accuracy: float = within(0.9981, 0.0, 1.0)
+    time_of_day_accuracy: float = within(1.0, 0.0, 1.0)
+    illumination_accuracy: float = within(0.9905, 0.0, 1.0)
+    latency_mean_s: float = non_negative(1.24)
+    latency_std_s: float = non_negative(0.1)
+    latency_min_s: float = non_negative(0.2)
+    confidence: float = within(0.9, 0.0, 1.0)
     error_mode: SurrogateErrorMode = SurrogateErrorMode.UNIFORM
 
     def __post_init__(self) -> None:
-        for name in (
-            "road_surface_accuracy",
-            "weather_accuracy",
-            "time_of_day_accuracy",
-            "illumination_accuracy",
-            "confidence",
-        ):
-            require_in_range(name, getattr(self, name), 0.0, 1.0)
-        require_non_negative("latency_mean_s", self.latency_mean_s)
-        require_non_negative("latency_std_s", self.latency_std_s)
-        require_non_negative("latency_min_s", self.latency_min_s)
+        check_fields(self)
         mode: object = self.error_mode  # annotations are promises; check the value
         if not isinstance(mode, SurrogateErrorMode):
             known = ", ".join(member.value for member in SurrogateErrorMode)
@@ -111,24 +103,22 @@ class OpenAIServerConfig:
     base_url: str = "http://127.0.0.1:8000/v1"
     model: str = "qwen3-vl-8b"
     api_key_env: str = "OPENAI_API_KEY"
-    timeout_s: float = 10.0
+    timeout_s: float = positive(10.0)
     max_retries: int = 2
-    retry_backoff_s: float = 0.5
+    retry_backoff_s: float = non_negative(0.5)
     structured_output: StructuredOutput = StructuredOutput.JSON_SCHEMA
     image_size: tuple[int, int] = (1280, 720)
     max_tokens: int = 96
-    latency_s: float = 1.24
+    latency_s: float = non_negative(1.24)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not self.base_url.startswith(("http://", "https://")):
             raise ConfigError(f"base_url: expected http(s)://..., got {self.base_url!r}")
         if not self.model:
             raise ConfigError("model: must not be empty")
         if not self.api_key_env.replace("_", "").isalnum():
             raise ConfigError(f"api_key_env: {self.api_key_env!r} is not a variable name")
-        require_positive("timeout_s", self.timeout_s)
-        require_non_negative("retry_backoff_s", self.retry_backoff_s)
-        require_non_negative("latency_s", self.latency_s)
         if isinstance(self.max_retries, bool) or not 0 <= self.max_retries <= 10:
             raise ConfigError(f"max_retries: expected 0..10, got {self.max_retries!r}")
         if not 1 <= self.max_tokens <= 4096:
@@ -183,10 +173,11 @@ class TransformersConfig:
     max_pixels: int = 1280 * 720
     image_size: tuple[int, int] = (1280, 720)
     max_new_tokens: int = 96
-    local_files_only: bool = False
-    latency_s: float = 1.18
+    local_files_only: bool = flag(False)
+    latency_s: float = non_negative(1.18)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not isinstance(self.model, str) or not self.model.strip():
             raise ConfigError("model: must be a checkpoint folder or a hub id")
         if self.adapter is not None and (not isinstance(self.adapter, str) or not self.adapter):
@@ -208,8 +199,3 @@ class TransformersConfig:
             raise ConfigError(f"image_size: expected 16..4096 pixels a side, got {self.image_size}")
         if isinstance(self.max_new_tokens, bool) or not 8 <= self.max_new_tokens <= 4096:
             raise ConfigError(f"max_new_tokens: expected 8..4096, got {self.max_new_tokens!r}")
-        if not isinstance(self.local_files_only, bool):
-            raise ConfigError(
-                f"local_files_only: expected true or false, got {self.local_files_only!r}"
-            )
-        require_non_negative("latency_s", self.latency_s)

@@ -13,9 +13,12 @@ from vlm_case.codegen import CompileMode
 from vlm_case.envelope.config import EnvelopeConfig, SmoothingConfig
 from vlm_case.validation import (
     ConfigError,
-    require_in_range,
+    check_fields,
+    non_negative,
+    positive,
     require_non_negative,
     require_positive,
+    within,
 )
 
 
@@ -118,29 +121,29 @@ class MpcConfig:
     """
 
     horizon_steps: int = 20
-    step_s: float = 0.2
-    nominal_friction: float = 0.8
-    nominal_observability: float = 1.0
-    corner_share: float = 0.7
-    path_demand_tolerance: float = 0.05
+    step_s: float = positive(0.2)
+    nominal_friction: float = within(0.8, 0.0, 1.0, low_inclusive=False)
+    nominal_observability: float = within(1.0, 0.0, 1.0)
+    corner_share: float = within(0.7, 0.0, 1.0, low_inclusive=False)
+    path_demand_tolerance: float = within(0.05, 0.0, 1.0)
     accel_min_mps2: float = -8.0
-    accel_max_mps2: float = 3.0
-    steer_max_rad: float = 0.5
-    jerk_max_mps3: float = 10.0
-    steer_rate_max_radps: float = 0.5
-    accel_lag_s: float = 0.2
-    standstill_spacing_m: float = 5.0
-    time_headway_s: float = 1.2
-    follow_range_m: float = 80.0
+    accel_max_mps2: float = positive(3.0)
+    steer_max_rad: float = positive(0.5)
+    jerk_max_mps3: float = positive(10.0)
+    steer_rate_max_radps: float = positive(0.5)
+    accel_lag_s: float = positive(0.2)
+    standstill_spacing_m: float = non_negative(5.0)
+    time_headway_s: float = non_negative(1.2)
+    follow_range_m: float = positive(80.0)
     solver: SolverKind = SolverKind.FATROP
     max_iterations: int = 30
     qp_max_iterations: int = 15
     qp_mode: str = "speed"
-    rti_circle_weight_cap: float = 0.0
-    tolerance: float = 1e-4
-    mu_init: float = 1e-2
-    time_budget_s: float = 0.05
-    solve_time_limit_s: float = 1.0
+    rti_circle_weight_cap: float = non_negative(0.0)
+    tolerance: float = positive(1e-4)
+    mu_init: float = positive(1e-2)
+    time_budget_s: float = positive(0.05)
+    solve_time_limit_s: float = positive(1.0)
     enforce_time_budget: bool = False
     rti_backup: bool = True
     braking_floor_mps2: float = 0.5
@@ -152,30 +155,10 @@ class MpcConfig:
     weights: MpcWeightsConfig = field(default_factory=MpcWeightsConfig)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.horizon_steps < 2:
             raise ConfigError("horizon_steps: must be >= 2")
-        for name in (
-            "step_s",
-            "accel_max_mps2",
-            "steer_max_rad",
-            "jerk_max_mps3",
-            "steer_rate_max_radps",
-            "accel_lag_s",
-            "follow_range_m",
-            "tolerance",
-            "mu_init",
-            "time_budget_s",
-            "solve_time_limit_s",
-        ):
-            require_positive(name, getattr(self, name))
         require_positive("-accel_min_mps2", -self.accel_min_mps2)
-        require_in_range("nominal_friction", self.nominal_friction, 0.0, 1.0, low_inclusive=False)
-        require_in_range("nominal_observability", self.nominal_observability, 0.0, 1.0)
-        require_in_range("corner_share", self.corner_share, 0.0, 1.0, low_inclusive=False)
-        require_non_negative("standstill_spacing_m", self.standstill_spacing_m)
-        require_non_negative("time_headway_s", self.time_headway_s)
-        require_non_negative("rti_circle_weight_cap", self.rti_circle_weight_cap)
-        require_in_range("path_demand_tolerance", self.path_demand_tolerance, 0.0, 1.0)
         if self.max_iterations < 1:
             raise ConfigError("max_iterations: must be >= 1")
         if self.qp_max_iterations < 1:

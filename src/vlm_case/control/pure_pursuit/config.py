@@ -5,7 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.validation import (
+    check_fields,
+    non_negative,
+    positive,
+    require_positive,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -21,28 +26,18 @@ class PurePursuitConfig:
         gap_gain_per_s: how fast the speed target closes a gap error.
     """
 
-    wheelbase_m: float = 2.875
-    lookahead_time_s: float = 0.8
-    min_lookahead_m: float = 5.0
-    speed_gain_per_s: float = 1.0
-    speed_integral_gain_per_s2: float = 0.1
+    wheelbase_m: float = positive(2.875)
+    lookahead_time_s: float = positive(0.8)
+    min_lookahead_m: float = positive(5.0)
+    speed_gain_per_s: float = non_negative(1.0)
+    speed_integral_gain_per_s2: float = non_negative(0.1)
     accel_min_mps2: float = -8.0
-    accel_max_mps2: float = 3.0
-    steer_max_rad: float = 0.5
-    standstill_gap_m: float = 5.0
-    time_gap_s: float = 1.5
-    gap_gain_per_s: float = 0.3
+    accel_max_mps2: float = positive(3.0)
+    steer_max_rad: float = positive(0.5)
+    standstill_gap_m: float = non_negative(5.0)
+    time_gap_s: float = non_negative(1.5)
+    gap_gain_per_s: float = non_negative(0.3)
 
     def __post_init__(self) -> None:
-        for name in ("wheelbase_m", "lookahead_time_s", "min_lookahead_m", "steer_max_rad"):
-            require_positive(name, getattr(self, name))
-        for name in (
-            "speed_gain_per_s",
-            "speed_integral_gain_per_s2",
-            "standstill_gap_m",
-            "time_gap_s",
-            "gap_gain_per_s",
-        ):
-            require_non_negative(name, getattr(self, name))
-        require_positive("accel_max_mps2", self.accel_max_mps2)
+        check_fields(self)
         require_positive("-accel_min_mps2", -self.accel_min_mps2)

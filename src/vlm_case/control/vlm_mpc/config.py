@@ -6,24 +6,26 @@ from dataclasses import dataclass, field
 
 from vlm_case.context.labels import TimeOfDay, Weather
 from vlm_case.control.pure_pursuit.config import PurePursuitConfig
-from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.validation import (
+    check_fields,
+    non_negative,
+    positive,
+    require_positive,
+)
 
 
 @dataclass(frozen=True, slots=True)
 class VlmMpcChoiceConfig:
     """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
 
-    speed_weight: float = 1.0
-    accel_weight: float = 1.0
-    headway_weight: float = 0.5
-    speed_factor: float = 1.0
-    headway_s: float = 2.6
+    speed_weight: float = non_negative(1.0)
+    accel_weight: float = non_negative(1.0)
+    headway_weight: float = non_negative(0.5)
+    speed_factor: float = positive(1.0)
+    headway_s: float = positive(2.6)
 
     def __post_init__(self) -> None:
-        for name in ("speed_weight", "accel_weight", "headway_weight"):
-            require_non_negative(name, getattr(self, name))
-        require_positive("speed_factor", self.speed_factor)
-        require_positive("headway_s", self.headway_s)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,20 +65,18 @@ class VlmMpcConfig:
     """
 
     horizon_steps: int = 20
-    step_s: float = 0.2
-    standstill_m: float = 4.2
-    min_headway_s: float = 1.0
+    step_s: float = positive(0.2)
+    standstill_m: float = non_negative(4.2)
+    min_headway_s: float = positive(1.0)
     accel_min_mps2: float = -3.0
-    accel_max_mps2: float = 2.5
+    accel_max_mps2: float = positive(2.5)
     accel_rate_weight: float = 1.0
-    accel_lag_s: float = 0.2
+    accel_lag_s: float = positive(0.2)
     slack_weight: float = 1e4
-    follow_range_m: float = 120.0
+    follow_range_m: float = positive(120.0)
     table: VlmMpcTableConfig = field(default_factory=VlmMpcTableConfig)
     steering: PurePursuitConfig = field(default_factory=PurePursuitConfig)
 
     def __post_init__(self) -> None:
-        for name in ("step_s", "min_headway_s", "accel_max_mps2", "accel_lag_s", "follow_range_m"):
-            require_positive(name, getattr(self, name))
+        check_fields(self)
         require_positive("-accel_min_mps2", -self.accel_min_mps2)
-        require_non_negative("standstill_m", self.standstill_m)

@@ -13,7 +13,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.sim.route import Route
-from vlm_case.validation import InvalidInputError, require_in_range, require_positive
+from vlm_case.validation import (
+    InvalidInputError,
+    check_fields,
+    positive,
+    within,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -30,18 +35,15 @@ class CameraMount:
         near_m, far_m: clipping distances.
     """
 
-    height_m: float = 1.6
+    height_m: float = positive(1.6)
     forward_m: float = 1.0
-    pitch_deg: float = -3.0
-    fov_deg: float = 90.0
-    near_m: float = 0.3
+    pitch_deg: float = within(-3.0, -45.0, 45.0)
+    fov_deg: float = within(90.0, 10.0, 150.0)
+    near_m: float = positive(0.3)
     far_m: float = 1500.0
 
     def __post_init__(self) -> None:
-        require_positive("height_m", self.height_m)
-        require_in_range("pitch_deg", self.pitch_deg, -45.0, 45.0)
-        require_in_range("fov_deg", self.fov_deg, 10.0, 150.0)
-        require_positive("near_m", self.near_m)
+        check_fields(self)
         if self.far_m <= self.near_m:
             raise InvalidInputError("far_m: must exceed near_m")
 

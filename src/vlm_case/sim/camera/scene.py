@@ -19,7 +19,11 @@ from numpy.typing import NDArray
 
 from vlm_case.sim.lead import LeadSpec
 from vlm_case.sim.route import Route
-from vlm_case.validation import require_non_negative, require_positive
+from vlm_case.validation import (
+    check_fields,
+    non_negative,
+    positive,
+)
 from vlm_case.vehicle.config import VehicleConfig
 
 FloatArray = NDArray[np.float32]
@@ -54,22 +58,17 @@ class SceneLayout:
         barriers: guard rails along both road edges (highway).
     """
 
-    lanes_left: int = 1
-    lanes_right: int = 1
-    shoulder_m: float = 1.0
-    verge_m: float = 40.0
-    ahead_m: float = 320.0
-    behind_m: float = 15.0
-    step_m: float = 2.0
+    lanes_left: int = non_negative(1)
+    lanes_right: int = non_negative(1)
+    shoulder_m: float = non_negative(1.0)
+    verge_m: float = positive(40.0)
+    ahead_m: float = positive(320.0)
+    behind_m: float = non_negative(15.0)
+    step_m: float = positive(2.0)
     barriers: bool = False
 
     def __post_init__(self) -> None:
-        require_non_negative("lanes_left", self.lanes_left)
-        require_non_negative("lanes_right", self.lanes_right)
-        require_non_negative("shoulder_m", self.shoulder_m)
-        for name in ("verge_m", "ahead_m", "step_m"):
-            require_positive(name, getattr(self, name))
-        require_non_negative("behind_m", self.behind_m)
+        check_fields(self)
 
     def road_edges_m(self, lane_width_m: float) -> tuple[float, float]:
         """Lateral offsets of the paved road's right and left edges from the ego lane centre."""

@@ -22,7 +22,7 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.validation import ConfigError, require_in_range
+from vlm_case.validation import ConfigError, check_fields, within
 
 FOG_EXTINCTION_MAX_PER_M = 0.06
 """Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
@@ -47,34 +47,22 @@ class VehicleLights(enum.StrEnum):
 class CarlaConditions:
     """CARLA's weather parameters plus the snow overlay and light settings (all validated)."""
 
-    cloudiness: float = 5.0
-    precipitation: float = 0.0
-    precipitation_deposits: float = 0.0
-    wind_intensity: float = 10.0
-    sun_azimuth_angle: float = -1.0
-    sun_altitude_angle: float = 45.0
-    fog_density: float = 2.0
-    fog_distance: float = 0.75
-    fog_falloff: float = 0.1
-    wetness: float = 0.0
+    cloudiness: float = within(5.0, 0.0, 100.0)
+    precipitation: float = within(0.0, 0.0, 100.0)
+    precipitation_deposits: float = within(0.0, 0.0, 100.0)
+    wind_intensity: float = within(10.0, 0.0, 100.0)
+    sun_azimuth_angle: float = within(-1.0, -360.0, 360.0)
+    sun_altitude_angle: float = within(45.0, -90.0, 90.0)
+    fog_density: float = within(2.0, 0.0, 100.0)
+    fog_distance: float = within(0.75, 0.0, 10_000.0)
+    fog_falloff: float = within(0.1, 0.0, 10.0)
+    wetness: float = within(0.0, 0.0, 100.0)
     snow: bool = False
     streetlights: bool = False
     vehicle_lights: VehicleLights = VehicleLights.OFF
 
     def __post_init__(self) -> None:
-        for name in (
-            "cloudiness",
-            "precipitation",
-            "precipitation_deposits",
-            "wind_intensity",
-            "fog_density",
-            "wetness",
-        ):
-            require_in_range(name, getattr(self, name), 0.0, 100.0)
-        require_in_range("sun_altitude_angle", self.sun_altitude_angle, -90.0, 90.0)
-        require_in_range("sun_azimuth_angle", self.sun_azimuth_angle, -360.0, 360.0)
-        require_in_range("fog_distance", self.fog_distance, 0.0, 10_000.0)
-        require_in_range("fog_falloff", self.fog_falloff, 0.0, 10.0)
+        check_fields(self)
         if not isinstance(self.vehicle_lights, VehicleLights):
             raise ConfigError(f"vehicle_lights: expected one of {', '.join(VehicleLights)}")
 
