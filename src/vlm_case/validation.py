@@ -142,12 +142,11 @@ def count(default: int, low: int, high: int | None = None) -> Any:
     ``high``)."""
 
     def check(name: str, value: Any) -> int:
-        span = f">= {low}" if high is None else f"in {low}..{high}"
-        if isinstance(value, bool) or not isinstance(value, int):
+        integer = isinstance(value, int) and not isinstance(value, bool)
+        if not integer or value < low or (high is not None and value > high):
+            span = f">= {low}" if high is None else f"in {low}..{high}"
             raise ConfigError(f"{name}: expected an integer {span}, got {value!r}")
-        if value < low or (high is not None and value > high):
-            raise ConfigError(f"{name}: expected an integer {span}, got {value!r}")
-        return value
+        return int(value)
 
     return _checked(default, check)
 

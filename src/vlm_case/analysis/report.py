@@ -49,24 +49,23 @@ def timing_summary(records: list[dict[str, Any]]) -> dict[str, float]:
     return {key: sum(float(r["timings"].get(key, 0.0)) for r in records) for key in keys}
 
 
+def _git(here: Path, *arguments: str) -> str:
+    """What a git command prints in the checkout that holds ``here`` (raises if it fails)."""
+    return subprocess.run(
+        ["git", "-C", str(here), *arguments],
+        capture_output=True,
+        text=True,
+        timeout=10,
+        check=True,
+    ).stdout.strip()
+
+
 def _code_version() -> str:
     """The package version and, in a git checkout, the commit (with ``+dirty``)."""
     here = Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
+        commit = _git(here, "rev-parse", "--short", "HEAD")
+        dirty = _git(here, "status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return f"vlm-case {__version__}"
     return f"vlm-case {__version__}, git {commit}{'+dirty' if dirty else ''}"

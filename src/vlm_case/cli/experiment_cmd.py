@@ -8,10 +8,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from vlm_case.cli.options import CONTEXT, SOLVER, Choice
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends.registry import BACKENDS
-from vlm_case.control.config import SOLVERS
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.registry import CONTROLLERS
 from vlm_case.experiments.executors import ExecutorKind, check_executor
@@ -37,12 +36,7 @@ def controllers_list(text: str) -> tuple[str, ...]:
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """The options the paper's sweeping commands share (run, reproduce)."""
-    parser.add_argument(
-        "--context",
-        default=None,
-        choices=sorted(BACKENDS),
-        help="the context backend (default: the configuration's context.backend, classifier)",
-    )
+    CONTEXT.add(parser)
     add_executor_arguments(parser)
 
 
@@ -96,12 +90,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     run.add_argument(
         "--seeds", type=int, nargs="+", default=list(PAPER_SEEDS), help="default 0 1 2"
     )
-    run.add_argument(
-        "--solver",
-        default=None,
-        choices=SOLVERS,
-        help="the MPC controllers' solver (default: the configuration's)",
-    )
+    SOLVER.add(run)
     run.add_argument("--store", type=Path, required=True, metavar="DIR")
     add_sweep_arguments(run)
     add_json_flag(run)
@@ -247,11 +236,6 @@ def register_readers(actions: argparse._SubParsersAction[argparse.ArgumentParser
         parser = actions.add_parser(name, help=f"{what}, from a store")
         parser.add_argument("--store", type=Path, required=True, metavar="DIR")
         parser.add_argument("--out", type=Path, required=True, metavar="DIR")
-        parser.add_argument(
-            "--context",
-            default=None,
-            choices=sorted(BACKENDS),
-            help="only the runs of this context backend",
-        )
+        Choice("--context", CONTEXT.choices, "only the runs of this context backend").add(parser)
         add_json_flag(parser)
         parser.set_defaults(handler=handler)

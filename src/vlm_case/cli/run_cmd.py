@@ -6,12 +6,11 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
+from vlm_case.cli.options import CONTEXT, CONTROLLER, SAFEGUARD, SOLVER
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
-from vlm_case.context.backends.registry import BACKENDS
-from vlm_case.control.config import MPC_CONTROLLERS, SOLVERS
+from vlm_case.control.config import MPC_CONTROLLERS
 from vlm_case.control.mpc.config import SolverKind
-from vlm_case.control.registry import CONTROLLERS
 from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.scenarios.paper import CONDITIONS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
@@ -28,30 +27,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     run.add_argument(
         "--speed-kph", type=finite_float, required=True, help="ego target (N) or lead speed (L, C)"
     )
-    run.add_argument(
-        "--controller",
-        default=None,
-        choices=sorted(CONTROLLERS),
-        help="the controller (default: the configuration's controller.name, pure-pursuit)",
-    )
-    run.add_argument(
-        "--solver",
-        default=None,
-        choices=SOLVERS,
-        help="the MPC's solver (default: the configuration's controller.mpc.solver, fatrop)",
-    )
-    run.add_argument(
-        "--context",
-        default=None,
-        choices=sorted(BACKENDS),
-        help="the context backend (default: the configuration's context.backend, classifier)",
-    )
-    run.add_argument(
-        "--safeguard",
-        default=None,
-        choices=("on", "off"),
-        help="the safeguard on the answers (default: the configuration's, on)",
-    )
+    for option in (CONTROLLER, SOLVER, CONTEXT, SAFEGUARD):
+        option.add(run)
     run.add_argument(
         "--realtime",
         action="store_true",

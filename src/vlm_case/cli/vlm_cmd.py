@@ -7,10 +7,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from vlm_case.cli.options import add_settings_options, settings_from_args
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
 from vlm_case.context.backends.config import Decoding
+from vlm_case.perception.config import FinetuneConfig
 from vlm_case.validation import InvalidInputError
 
 
@@ -25,26 +27,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     finetune.add_argument("--model", required=True, metavar="PATH_OR_ID")
     finetune.add_argument("--data", type=Path, required=True, metavar="DIR")
     finetune.add_argument("--out", type=Path, required=True, metavar="DIR")
-    finetune.add_argument("--steps", type=int, default=2000)
-    finetune.add_argument("--learning-rate", type=float, default=1e-4)
-    finetune.add_argument("--warmup-steps", type=int, default=50)
-    finetune.add_argument("--grad-accumulation", type=int, default=8)
-    finetune.add_argument("--rank", type=int, default=16)
-    finetune.add_argument("--alpha", type=float, default=32.0)
-    finetune.add_argument("--dropout", type=float, default=0.05)
-    finetune.add_argument(
-        "--last-layers", type=int, default=12, help="adapt q/v of this many last decoder layers"
+    add_settings_options(
+        finetune,
+        FinetuneConfig,
+        flags={"quantize_4bit": "--qlora"},
+        helps={
+            "last_layers": "adapt q/v of this many last decoder layers",
+            "eval_every": "validate and checkpoint every this many steps",
+            "val_frames": "validate on the first this many val frames (None: all)",
+            "quantize_4bit": "4-bit NF4 base weights (GPU)",
+            "dtype": "auto, bfloat16, float16 or float32",
+            "device": "auto, cpu, cuda or cuda:N",
+        },
     )
-    finetune.add_argument("--eval-every", type=int, default=250, metavar="STEPS")
-    finetune.add_argument("--val-frames", type=int, default=None, metavar="N")
-    finetune.add_argument("--max-pixels", type=int, default=1280 * 720)
-    finetune.add_argument("--qlora", action="store_true", help="4-bit NF4 base weights (GPU)")
-    finetune.add_argument("--gradient-checkpointing", action="store_true")
-    finetune.add_argument(
-        "--dtype", default="auto", choices=("auto", "bfloat16", "float16", "float32")
-    )
-    finetune.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N")
-    finetune.add_argument("--seed", type=int, default=0)
     finetune.add_argument(
         "--overwrite", action="store_true", help="start afresh instead of resuming --out"
     )
@@ -79,28 +74,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def finetune_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Train (or resume) an adapter and report the kept checkpoint."""
-    from vlm_case.perception.config import FinetuneConfig
     from vlm_case.perception.finetune import finetune
 
     del config
-    settings = FinetuneConfig(
-        steps=args.steps,
-        learning_rate=args.learning_rate,
-        warmup_steps=args.warmup_steps,
-        grad_accumulation=args.grad_accumulation,
-        rank=args.rank,
-        alpha=args.alpha,
-        dropout=args.dropout,
-        last_layers=args.last_layers,
-        eval_every=args.eval_every,
-        val_frames=args.val_frames,
-        max_pixels=args.max_pixels,
-        quantize_4bit=args.qlora,
-        gradient_checkpointing=args.gradient_checkpointing,
-        dtype=args.dtype,
-        device=args.device,
-        seed=args.seed,
-    )
+    settings = settings_from_args(FinetuneConfig, args)
     report = finetune(
         args.model,
         args.data,

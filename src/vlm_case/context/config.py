@@ -21,6 +21,7 @@ from vlm_case.estimation.config import FrictionEstimateConfig
 from vlm_case.validation import (
     ConfigError,
     check_fields,
+    count,
     flag,
     non_negative,
     positive,
@@ -52,14 +53,12 @@ class SafeguardConfig:
     """
 
     enabled: bool = flag(True)
-    relax_confirmations: int = 2
+    relax_confirmations: int = count(2, 1)
     relax_min_confidence: float = within(0.0, 0.0, 1.0)
     confirm_first_answer: bool = flag(False)
 
     def __post_init__(self) -> None:
         check_fields(self)
-        if isinstance(self.relax_confirmations, bool) or self.relax_confirmations < 1:
-            raise ConfigError(f"relax_confirmations: must be >= 1, got {self.relax_confirmations}")
 
 
 @dataclass(frozen=True, slots=True)

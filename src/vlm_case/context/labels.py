@@ -14,32 +14,32 @@ from typing import Any
 class RoadSurface(enum.StrEnum):
     """What the pavement is covered with; it sets the friction coefficient."""
 
-    DRY = "dry"
-    WET = "wet"
-    SNOW = "snow"
+    DRY = "dry"  # bare pavement
+    WET = "wet"  # water on it (the labelling rule: wetness or deposits of 50 or more)
+    SNOW = "snow"  # snow or slush on it (the files' snow_slush)
 
 
 class Weather(enum.StrEnum):
     """What the atmosphere between the camera and the road ahead holds."""
 
-    CLEAR = "clear"
-    HEAVY_RAIN = "heavy_rain"
-    DENSE_FOG = "dense_fog"
+    CLEAR = "clear"  # nothing that hides the road (light rain or haze included)
+    HEAVY_RAIN = "heavy_rain"  # rain that veils the view
+    DENSE_FOG = "dense_fog"  # fog that ends the view within about 150 m
 
 
 class TimeOfDay(enum.StrEnum):
     """Whether ambient light is daylight."""
 
-    DAY = "day"
-    NIGHT = "night"
+    DAY = "day"  # the sun above the horizon
+    NIGHT = "night"  # the sun below it: only artificial light
 
 
 class IlluminationAssistance(enum.StrEnum):
     """Artificial light that supports forward perception (streetlights, high beams)."""
 
-    NONE = "none"
-    PARTIAL = "partial"
-    STRONG = "strong"
+    NONE = "none"  # no artificial light (and every daytime scene, by the prompt's tie-break)
+    PARTIAL = "partial"  # the ego's own headlights alone
+    STRONG = "strong"  # streetlights
 
 
 @dataclass(frozen=True, slots=True)

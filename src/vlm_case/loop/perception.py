@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,23 +25,10 @@ from vlm_case.context.mapping import to_parameters
 from vlm_case.context.runner import ContextEvent, ContextRunner
 from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.estimation.friction import FrictionEstimate, FrictionEstimator
+from vlm_case.sim.camera.feed import CameraFeed
 from vlm_case.sim.route import LanePose
 from vlm_case.sim.scenario import Scenario
 from vlm_case.vehicle.state import PlantState
-
-
-class FrameSource(Protocol):
-    """A front camera: the image at the ego's pose (a :class:`~.sim.camera.feed.CameraFeed`)."""
-
-    def frame(
-        self,
-        s_m: float,
-        lateral_offset_m: float,
-        heading_error_rad: float,
-        lead_centre_s_m: float | None,
-    ) -> NDArray[np.uint8]: ...
-
-    def close(self) -> None: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +68,7 @@ class Perception:
         *,
         period_s: float,
         lookahead_m: float = 0.0,
-        camera: FrameSource | None = None,
+        camera: CameraFeed | None = None,
         estimator: FrictionEstimator | None = None,
     ) -> None:
         self.runner = runner

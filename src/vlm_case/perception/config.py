@@ -7,16 +7,10 @@ them beside the weights it writes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from vlm_case.context.backends.config import TransformersConfig
-from vlm_case.validation import (
-    ConfigError,
-    check_fields,
-    non_negative,
-    positive,
-)
+from vlm_case.validation import ConfigError, check_fields, count, non_negative, positive, within
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,23 +26,15 @@ class ClassifierTrainingConfig:
         threads: PyTorch threads (0: PyTorch's default).
     """
 
-    epochs: int = 30
-    batch_size: int = 64
+    epochs: int = count(30, 1)
+    batch_size: int = count(64, 1)
     learning_rate: float = positive(3e-3)
     weight_decay: float = non_negative(1e-4)
-    seed: int = 0
-    threads: int = 0
+    seed: int = count(0, 0)
+    threads: int = count(0, 0)
 
     def __post_init__(self) -> None:
         check_fields(self)
-        for name in ("epochs", "batch_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
-        for name in ("seed", "threads"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"{name}: expected an integer >= 0, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,15 +60,15 @@ class FinetuneConfig:
         seed: seeds the adapter's initial weights, the frame order and the dropout.
     """
 
-    steps: int = 2000
-    learning_rate: float = 1e-4
-    warmup_steps: int = 50
-    grad_accumulation: int = 8
-    rank: int = 16
-    alpha: float = 32.0
-    dropout: float = 0.05
-    last_layers: int = 12
-    eval_every: int = 250
+    steps: int = count(2000, 1)
+    learning_rate: float = positive(1e-4)
+    warmup_steps: int = count(50, 0)
+    grad_accumulation: int = count(8, 1)
+    rank: int = count(16, 1)
+    alpha: float = positive(32.0)
+    dropout: float = within(0.05, 0.0, 1.0, high_inclusive=False)
+    last_layers: int = count(12, 1)
+    eval_every: int = count(250, 1)
     val_frames: int | None = None
     max_pixels: int = 1280 * 720
     quantize_4bit: bool = False
@@ -92,18 +78,7 @@ class FinetuneConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("steps", "grad_accumulation", "rank", "last_layers", "eval_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"{name}: expected an integer >= 1, got {value!r}")
-        if self.warmup_steps < 0:
-            raise ConfigError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ConfigError(f"learning_rate: expected > 0, got {self.learning_rate}")
-        if not (math.isfinite(self.alpha) and self.alpha > 0):
-            raise ConfigError(f"alpha: expected > 0, got {self.alpha}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ConfigError(f"dropout: expected 0 <= dropout < 1, got {self.dropout}")
+        check_fields(self)
         if self.val_frames is not None and self.val_frames < 1:
             raise ConfigError(f"val_frames: expected >= 1 or none, got {self.val_frames}")
         # The device, dtype and pixel limit are checked as the backend checks them.

@@ -24,9 +24,9 @@ from vlm_case.validation import require_positive
 class ScenarioGroup(enum.StrEnum):
     """The three kinds of scenario, by the lead (the paper's experiment groups)."""
 
-    NO_LEAD = "no_lead"
-    CONSTANT_LEAD = "constant_lead"
-    LEAD_BRAKING = "lead_braking"
+    NO_LEAD = "no_lead"  # the ego alone (the paper's N1-N3)
+    CONSTANT_LEAD = "constant_lead"  # a lead at constant speed (L1-L5)
+    LEAD_BRAKING = "lead_braking"  # a lead that brakes hard to a stop (C1-C3)
 
 
 @dataclass(frozen=True, slots=True)

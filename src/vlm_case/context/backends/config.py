@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from vlm_case.validation import (
     ConfigError,
     check_fields,
+    count,
     flag,
     non_negative,
     positive,
@@ -104,11 +105,11 @@ class OpenAIServerConfig:
     model: str = "qwen3-vl-8b"
     api_key_env: str = "OPENAI_API_KEY"
     timeout_s: float = positive(10.0)
-    max_retries: int = 2
+    max_retries: int = count(2, 0, 10)
     retry_backoff_s: float = non_negative(0.5)
     structured_output: StructuredOutput = StructuredOutput.JSON_SCHEMA
     image_size: tuple[int, int] = (1280, 720)
-    max_tokens: int = 96
+    max_tokens: int = count(96, 1, 4096)
     latency_s: float = non_negative(1.24)
 
     def __post_init__(self) -> None:
@@ -119,10 +120,6 @@ class OpenAIServerConfig:
             raise ConfigError("model: must not be empty")
         if not self.api_key_env.replace("_", "").isalnum():
             raise ConfigError(f"api_key_env: {self.api_key_env!r} is not a variable name")
-        if isinstance(self.max_retries, bool) or not 0 <= self.max_retries <= 10:
-            raise ConfigError(f"max_retries: expected 0..10, got {self.max_retries!r}")
-        if not 1 <= self.max_tokens <= 4096:
-            raise ConfigError(f"max_tokens: expected 1..4096, got {self.max_tokens!r}")
         width, height = self.image_size
         if not (16 <= width <= 4096 and 16 <= height <= 4096):
             raise ConfigError(f"image_size: expected 16..4096 pixels a side, got {self.image_size}")
@@ -170,9 +167,9 @@ class TransformersConfig:
     decoding: Decoding = Decoding.CONSTRAINED
     device: str = "auto"
     dtype: str = "auto"
-    max_pixels: int = 1280 * 720
+    max_pixels: int = count(1280 * 720, 32 * 32, 4096 * 4096)
     image_size: tuple[int, int] = (1280, 720)
-    max_new_tokens: int = 96
+    max_new_tokens: int = count(96, 8, 4096)
     local_files_only: bool = flag(False)
     latency_s: float = non_negative(1.18)
 
@@ -192,10 +189,6 @@ class TransformersConfig:
             raise ConfigError(f"device: expected auto, cpu, cuda or cuda:N, got {device!r}")
         if self.dtype not in _DTYPES:
             raise ConfigError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
-        if isinstance(self.max_pixels, bool) or not 32 * 32 <= self.max_pixels <= 4096 * 4096:
-            raise ConfigError(f"max_pixels: expected 1024..16777216, got {self.max_pixels!r}")
         width, height = self.image_size
         if not (16 <= width <= 4096 and 16 <= height <= 4096):
             raise ConfigError(f"image_size: expected 16..4096 pixels a side, got {self.image_size}")
-        if isinstance(self.max_new_tokens, bool) or not 8 <= self.max_new_tokens <= 4096:
-            raise ConfigError(f"max_new_tokens: expected 8..4096, got {self.max_new_tokens!r}")

@@ -14,6 +14,7 @@ from vlm_case.envelope.config import EnvelopeConfig, SmoothingConfig
 from vlm_case.validation import (
     ConfigError,
     check_fields,
+    count,
     non_negative,
     positive,
     require_non_negative,
@@ -25,9 +26,9 @@ from vlm_case.validation import (
 class SolverKind(enum.StrEnum):
     """How the nonlinear program is solved."""
 
-    FATROP = "fatrop"
-    RTI = "rti"
-    IPOPT = "ipopt"
+    FATROP = "fatrop"  # structure-exploiting interior point, to convergence (the default)
+    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM
+    IPOPT = "ipopt"  # interior point to convergence, warm-started: the reference
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,7 +121,7 @@ class MpcConfig:
         weights: the cost weights.
     """
 
-    horizon_steps: int = 20
+    horizon_steps: int = count(20, 2)
     step_s: float = positive(0.2)
     nominal_friction: float = within(0.8, 0.0, 1.0, low_inclusive=False)
     nominal_observability: float = within(1.0, 0.0, 1.0)
@@ -136,8 +137,8 @@ class MpcConfig:
     time_headway_s: float = non_negative(1.2)
     follow_range_m: float = positive(80.0)
     solver: SolverKind = SolverKind.FATROP
-    max_iterations: int = 30
-    qp_max_iterations: int = 15
+    max_iterations: int = count(30, 1)
+    qp_max_iterations: int = count(15, 1)
     qp_mode: str = "speed"
     rti_circle_weight_cap: float = non_negative(0.0)
     tolerance: float = positive(1e-4)
@@ -156,13 +157,7 @@ class MpcConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        if self.horizon_steps < 2:
-            raise ConfigError("horizon_steps: must be >= 2")
         require_positive("-accel_min_mps2", -self.accel_min_mps2)
-        if self.max_iterations < 1:
-            raise ConfigError("max_iterations: must be >= 1")
-        if self.qp_max_iterations < 1:
-            raise ConfigError("qp_max_iterations: must be >= 1")
         if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
             raise ConfigError(f"qp_mode: {self.qp_mode!r} is not speed_abs, speed, balance, robust")
         if not isinstance(self.solver, SolverKind):

@@ -50,8 +50,8 @@ BLACK_ICE_BEFORE_BRAKING_M = 50.0
 class Case(enum.StrEnum):
     """What is wrong with the context."""
 
-    SNOW_AS_DRY = "snow read as dry"
-    BLACK_ICE = "black ice"
+    SNOW_AS_DRY = "snow read as dry"  # a snowy road the camera reads as dry
+    BLACK_ICE = "black ice"  # a stretch that looks and reads dry but has the grip of ice
 
 
 class Arm(enum.StrEnum):

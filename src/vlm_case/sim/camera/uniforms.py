@@ -23,30 +23,23 @@ HIGH_BEAM = (math.radians(-0.8), 110.0)
 """Headlight aim (pitch) and reach (m)."""
 
 
+def _switched_on(features: tuple[tuple[str, bool], ...]) -> tuple[str, ...]:
+    """The names of the features that are on, in order."""
+    return tuple(name for name, on in features if on)
+
+
 def scene_defines(a: Appearance) -> tuple[str, ...]:
     """The scene pass's features for a look."""
-    return tuple(
-        name
-        for name, on in (
-            ("WET", a.wetness > 0.05),
-            ("SNOW", a.snow > 0.0),
-            ("HEADLIGHTS", a.headlight > 0.0),
-            ("STREETLIGHTS", a.streetlight > 0.0),
-        )
-        if on
-    )
+    wet, snow = ("WET", a.wetness > 0.05), ("SNOW", a.snow > 0.0)
+    lights = (("HEADLIGHTS", a.headlight > 0.0), ("STREETLIGHTS", a.streetlight > 0.0))
+    return _switched_on((wet, snow, *lights))
 
 
 def post_defines(a: Appearance) -> tuple[str, ...]:
     """The post pass's features for a look."""
-    return tuple(
-        name
-        for name, on in (
-            ("FOG", a.fog_extinction_per_m > 0.0),
-            ("RAIN", a.rain > 0.0),
-            ("SUN", a.sun_direction[2] > 0.0 and max(a.sun_rgb) > 0.0),
-        )
-        if on
+    sun = a.sun_direction[2] > 0.0 and max(a.sun_rgb) > 0.0
+    return _switched_on(
+        (("FOG", a.fog_extinction_per_m > 0.0), ("RAIN", a.rain > 0.0), ("SUN", sun))
     )
 
 

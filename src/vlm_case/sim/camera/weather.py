@@ -38,9 +38,9 @@ WET_LEVEL = 50.0
 class VehicleLights(enum.StrEnum):
     """The ego's headlights."""
 
-    OFF = "off"
-    LOW = "low"
-    HIGH = "high"
+    OFF = "off"  # no headlights
+    LOW = "low"  # dipped beams (a short, low reach)
+    HIGH = "high"  # main beams (a long reach)
 
 
 @dataclass(frozen=True, slots=True)
