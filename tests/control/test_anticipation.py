@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from vlm_case.config import VlmCaseConfig
@@ -75,12 +75,17 @@ def test_the_profile_brakes_to_each_curve_at_its_limit() -> None:
     low=st.floats(0.05, 1.0),
     high=st.floats(0.05, 1.0),
 )
+@example(curvature=[0.0] * 9 + [0.05], low=0.05, high=0.05000000000000001)
 def test_less_grip_never_allows_more_speed(curvature: list[float], low: float, high: float) -> None:
     low, high = min(low, high), max(low, high)
     preview_s = 5.0 * np.arange(len(curvature))
     slow = curve_speed_profile_mps(preview_s, curvature, low, ENVELOPE)
     fast = curve_speed_profile_mps(preview_s, curvature, high, ENVELOPE)
-    assert np.all(slow <= fast + 1e-9)
+    # Up to rounding: where a curve takes the whole budget, the braking left beside it is
+    # sqrt(b^2 - a_y^2) of two nearly equal numbers, whose rounding error reaches about
+    # sqrt(machine epsilon) (1.5e-8) of the speed; two frictions one ulp apart (the example)
+    # then differ by 1e-8 m/s either way.
+    assert np.all(slow <= fast * (1.0 + 1e-7) + 1e-9)
     # Braking from any sample at the profile's share of the budget reaches the next.
     braking = 0.8 * 0.85 * low * 9.81
     assert np.all(np.diff(slow**2) >= -2.0 * braking * 5.0 - 1e-6)
