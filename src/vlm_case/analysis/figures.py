@@ -24,7 +24,14 @@ import numpy as np
 from vlm_case.analysis.plotting import pyplot, save_figure
 from vlm_case.analysis.tables import CONDITION_LABELS
 from vlm_case.experiments.store import ResultStore
-from vlm_case.scenarios.paper import CONTROLLER_LABELS, GROUP_CONTROLLERS, TOWN_SPEEDS_KPH, Group
+from vlm_case.scenarios.paper import (
+    CONTROLLER_LABELS,
+    GROUP_CONDITIONS,
+    GROUP_CONTROLLERS,
+    TOWN_SPEEDS_KPH,
+    Group,
+)
+from vlm_case.sim.scenario import ScenarioGroup
 
 OUTCOME_COLOURS = {
     "success": "#4c9a2a",
@@ -77,7 +84,7 @@ def _progress_pct(record: dict[str, Any], s_m: np.ndarray) -> np.ndarray:
 def figure5_outcomes(records: list[dict[str, Any]], directory: Path) -> list[Path]:
     """Outcome counts per condition and controller in lead braking."""
     plt = pyplot()
-    conditions = ("C1", "C2", "C3")
+    conditions = GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING]
     braking = [r for r in records if r["condition"] in conditions]
     controllers = [
         c
@@ -274,7 +281,7 @@ def figure8_following_gap(
         )
         drawn = False
         for axis, controller in zip(axes, controllers, strict=True):
-            for condition in ("L1", "L2", "L3", "L4", "L5"):
+            for condition in GROUP_CONDITIONS[ScenarioGroup.CONSTANT_LEAD]:
                 record = _find(records, condition, controller, town, speed)
                 if record is None:
                     continue

@@ -32,7 +32,14 @@ from vlm_case.experiments.runs import RunSpec, plan_group, plan_runs
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
 from vlm_case.scenarios.catalogue import paper_spec
-from vlm_case.scenarios.paper import GROUP_CONTROLLERS, PAPER_SEEDS, TOWN_SPEEDS_KPH, Group
+from vlm_case.scenarios.paper import (
+    GROUP_CONDITIONS,
+    GROUP_CONTROLLERS,
+    PAPER_SEEDS,
+    TOWN_SPEEDS_KPH,
+    Group,
+)
+from vlm_case.sim.scenario import ScenarioGroup
 from vlm_case.validation import UnavailableError
 
 FULL_PERCEPTION_FRAMES = 1056
@@ -40,8 +47,8 @@ QUICK_PERCEPTION_FRAMES = 96
 QUICK_CONDITIONS: dict[Group, tuple[str, ...]] = {
     Group.NO_LEAD: ("N1", "N3"),
     Group.CONSTANT_LEAD: ("L1", "L5"),
-    Group.LEAD_BRAKING: ("C1", "C2", "C3"),
-    Group.ABLATION: ("C1", "C2", "C3"),
+    Group.LEAD_BRAKING: GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING],
+    Group.ABLATION: GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING],
 }
 
 

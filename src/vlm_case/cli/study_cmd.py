@@ -4,8 +4,8 @@ each a sweep into its store and a REPORT section."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from vlm_case.cli.experiment_cmd import add_executor_arguments
 from vlm_case.cli.output import CommandResult, add_json_flag
@@ -63,7 +63,7 @@ def _options(args: argparse.Namespace) -> StudyOptions:
     )
 
 
-def _handler(spec: StudySpec) -> Any:
+def _handler(spec: StudySpec) -> Callable[[argparse.Namespace, VlmCaseConfig], CommandResult]:
     def handle(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
         """Run the study (a rerun resumes from DIR/store); its summary, exit 1 on run
         errors."""

@@ -37,7 +37,7 @@ from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.loop.log_schema import RunLog
 from vlm_case.scenarios.catalogue import ScenarioSpec, paper_spec
-from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
+from vlm_case.scenarios.paper import GROUP_CONDITIONS, METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.scenario import ScenarioGroup
 
@@ -86,7 +86,7 @@ def scenario_sets(quick: bool) -> dict[str, list[ScenarioSpec]]:
         ]
 
     return {
-        ScenarioSet.LEAD_BRAKING: paper(("C1", "C2", "C3")),
+        ScenarioSet.LEAD_BRAKING: paper(GROUP_CONDITIONS[ScenarioGroup.LEAD_BRAKING]),
         ScenarioSet.SLIPPERY_BRAKING: paper(("C2", "C3")),
         ScenarioSet.SNOW_BRAKING: paper(("C3",)),
         ScenarioSet.SNOW_NO_LEAD: paper(("N3",)),

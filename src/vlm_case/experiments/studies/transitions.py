@@ -31,6 +31,7 @@ import numpy as np
 from vlm_case.analysis.aggregate import Stat
 from vlm_case.analysis.sections import rounded
 from vlm_case.config import VlmCaseConfig
+from vlm_case.constants import GRAVITY_MPS2
 from vlm_case.context.labels import RoadSurface
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.loop.log_schema import RunLog
@@ -39,7 +40,6 @@ from vlm_case.scenarios.paper import METHOD, TOWN_SPEEDS_KPH
 from vlm_case.sim.route import Route, load_route
 
 CONTROLLER = METHOD
-GRAVITY_MPS2 = 9.81
 CURVE_CURVATURE_1PM = 1.0 / 200.0
 """A stretch whose |curvature| exceeds this (radius under 200 m) counts as a curve."""
 VIEW_RANGE_M = 40.0
