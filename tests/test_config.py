@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import typing
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -163,3 +167,42 @@ def test_lists_become_validated_tuples() -> None:
         from_mapping(FrictionProfile, {"starts_m": [0, 400], "values": [0.8, "ice"]})
     with pytest.raises(ConfigError, match="starts_m: expected a list"):
         from_mapping(FrictionProfile, {"starts_m": 0.0, "values": [0.8]})
+
+
+def _leaf_fields() -> list[tuple[str, type, Any]]:
+    """(path, section class, field) for every number or flag of the tree."""
+    found: list[tuple[str, type, Any]] = []
+    seen: set[type] = set()
+
+    def walk(cls: type, path: str) -> None:
+        if cls in seen:
+            return
+        seen.add(cls)
+        hints = typing.get_type_hints(cls)
+        for item in dataclasses.fields(cls):
+            kind = hints[item.name]
+            if dataclasses.is_dataclass(kind):
+                walk(typing.cast(type, kind), f"{path}{item.name}.")
+            elif kind in (float, int, bool):
+                found.append((f"{path}{item.name}", cls, item))
+
+    walk(VlmCaseConfig, "")
+    return found
+
+
+def test_every_number_and_flag_of_the_tree_declares_its_check() -> None:
+    unchecked = [path for path, _, item in _leaf_fields() if "check" not in item.metadata]
+    assert unchecked == []
+
+
+@pytest.mark.parametrize(
+    ("section", "item"),
+    [(section, item) for _, section, item in _leaf_fields()],
+    ids=[path for path, _, _ in _leaf_fields()],
+)
+def test_every_number_and_flag_rejects_an_absurd_value_naming_itself(
+    section: type, item: Any
+) -> None:
+    bad: object = "yes" if item.type in (bool, "bool") else math.nan
+    with pytest.raises(ConfigError, match=item.name):
+        section(**{item.name: bad})

@@ -55,6 +55,14 @@ def require_positive(name: str, value: float) -> float:
     return number
 
 
+def require_negative(name: str, value: float) -> float:
+    """Return ``value`` if it is a finite number < 0."""
+    number = require_finite(name, value)
+    if number >= 0.0:
+        raise ConfigError(f"{name}: must be < 0, got {value!r}")
+    return number
+
+
 def require_non_negative(name: str, value: float) -> float:
     """Return ``value`` if it is a finite number >= 0."""
     number = require_finite(name, value)
@@ -95,6 +103,11 @@ def _checked(default: Any, check: FieldCheck) -> Any:
 def positive(default: float) -> Any:
     """A field that must hold a finite number > 0."""
     return _checked(default, require_positive)
+
+
+def negative(default: float) -> Any:
+    """A field that must hold a finite number < 0 (a deceleration limit, signed)."""
+    return _checked(default, require_negative)
 
 
 def non_negative(default: float) -> Any:

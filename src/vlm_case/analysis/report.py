@@ -17,14 +17,11 @@ from vlm_case import __version__
 from vlm_case.analysis.findings import claims_section, disagreement_sections
 from vlm_case.analysis.perception_table import PerceptionRow, table1_markdown
 from vlm_case.analysis.sections import study_sections
-from vlm_case.analysis.tables import (
-    MARK,
-    Table,
-    to_markdown,
-)
+from vlm_case.analysis.tables import MARK, Table, to_markdown
 from vlm_case.config import VlmCaseConfig, dump_config
 from vlm_case.experiments.sweep import SweepSummary
 from vlm_case.scenarios.paper import CONTROLLER_LABELS
+from vlm_case.sim.scenario import ScenarioGroup
 
 
 @dataclass(frozen=True)
@@ -79,7 +76,12 @@ def _success_overview(records: list[dict[str, Any]]) -> str:
         tally[0] += record["outcome"] == "success"
         tally[1] += 1
     lines = ["| Group | Controller | Runs | Success (%) |", "| --- | --- | ---: | ---: |"]
-    groups = ("lead_braking", "no_lead", "constant_lead")
+    # The report's order: the paper's main result (lead braking) first.
+    groups = [
+        ScenarioGroup.LEAD_BRAKING.value,
+        ScenarioGroup.NO_LEAD.value,
+        ScenarioGroup.CONSTANT_LEAD.value,
+    ]
     for (group, controller), (successes, runs) in sorted(
         counts.items(),
         key=lambda item: (

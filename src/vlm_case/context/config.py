@@ -25,7 +25,6 @@ from vlm_case.validation import (
     flag,
     non_negative,
     positive,
-    require_in_range,
     within,
 )
 
@@ -140,40 +139,35 @@ class FrictionTableConfig:
 class WeatherScoresConfig:
     """Visibility score per weather label."""
 
-    clear: float = 1.0
-    heavy_rain: float = 0.5
-    dense_fog: float = 0.5
+    clear: float = within(1.0, 0.0, 1.0)
+    heavy_rain: float = within(0.5, 0.0, 1.0)
+    dense_fog: float = within(0.5, 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        _check_scores(self, ("clear", "heavy_rain", "dense_fog"))
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
 class TimeOfDayScoresConfig:
     """Visibility score per time-of-day label."""
 
-    day: float = 1.0
-    night: float = 0.5
+    day: float = within(1.0, 0.0, 1.0)
+    night: float = within(0.5, 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        _check_scores(self, ("day", "night"))
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
 class IlluminationScoresConfig:
     """Visibility score per illumination-assistance label (used at night only)."""
 
-    none: float = 0.0
-    partial: float = 0.5
-    strong: float = 1.0
+    none: float = within(0.0, 0.0, 1.0)
+    partial: float = within(0.5, 0.0, 1.0)
+    strong: float = within(1.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        _check_scores(self, ("none", "partial", "strong"))
-
-
-def _check_scores(table: object, names: tuple[str, ...]) -> None:
-    for name in names:
-        require_in_range(name, getattr(table, name), 0.0, 1.0)
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)

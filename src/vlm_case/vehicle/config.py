@@ -24,29 +24,32 @@ from vlm_case.validation import (
 class TyreConfig:
     """Magic-formula coefficients (CommonRoad's ADAMS set; peak factors set by mu at run time)."""
 
-    p_cx1: float = 1.6411
-    p_ex1: float = 0.46403
-    p_kx1: float = 22.303
-    p_hx1: float = 0.0012297
-    p_vx1: float = -8.8098e-06
-    r_bx1: float = 13.276
-    r_bx2: float = -13.778
-    r_cx1: float = 1.2568
-    r_ex1: float = 0.65225
-    r_hx1: float = 0.0050722
-    p_cy1: float = 1.3507
-    p_ey1: float = -0.0074722
-    p_ky1: float = -21.92
-    r_by1: float = 7.1433
-    r_by2: float = 9.1916
-    r_by3: float = -0.027856
-    r_cy1: float = 1.0719
-    r_ey1: float = -0.27572
-    r_hy1: float = 5.7448e-06
-    r_vy1: float = -0.027825
-    r_vy4: float = 12.12
-    r_vy5: float = 1.9
-    r_vy6: float = -10.704
+    p_cx1: float = finite(1.6411)
+    p_ex1: float = finite(0.46403)
+    p_kx1: float = finite(22.303)
+    p_hx1: float = finite(0.0012297)
+    p_vx1: float = finite(-8.8098e-06)
+    r_bx1: float = finite(13.276)
+    r_bx2: float = finite(-13.778)
+    r_cx1: float = finite(1.2568)
+    r_ex1: float = finite(0.65225)
+    r_hx1: float = finite(0.0050722)
+    p_cy1: float = finite(1.3507)
+    p_ey1: float = finite(-0.0074722)
+    p_ky1: float = finite(-21.92)
+    r_by1: float = finite(7.1433)
+    r_by2: float = finite(9.1916)
+    r_by3: float = finite(-0.027856)
+    r_cy1: float = finite(1.0719)
+    r_ey1: float = finite(-0.27572)
+    r_hy1: float = finite(5.7448e-06)
+    r_vy1: float = finite(-0.027825)
+    r_vy4: float = finite(12.12)
+    r_vy5: float = finite(1.9)
+    r_vy6: float = finite(-10.704)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)

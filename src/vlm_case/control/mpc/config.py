@@ -15,10 +15,10 @@ from vlm_case.validation import (
     ConfigError,
     check_fields,
     count,
+    flag,
+    negative,
     non_negative,
     positive,
-    require_non_negative,
-    require_positive,
     within,
 )
 
@@ -36,24 +36,23 @@ class MpcWeightsConfig:
     """Cost weights (lane keeping 20, a strong cornering penalty, terminal weight 1: see
     docs/design.md, "What a prototype of the loop taught")."""
 
-    lateral_offset: float = 20.0
-    heading_error: float = 5.0
-    speed: float = 0.5
-    spacing: float = 0.1
-    accel: float = 0.5
-    steer: float = 5.0
-    accel_rate: float = 2.0
-    steer_rate: float = 200.0
-    corner_quadratic: float = 100.0
-    corner_linear: float = 1000.0
-    path_demand: float = 1000.0
-    slack_linear: float = 1000.0
-    slack_quadratic: float = 100.0
-    terminal: float = 1.0
+    lateral_offset: float = non_negative(20.0)
+    heading_error: float = non_negative(5.0)
+    speed: float = non_negative(0.5)
+    spacing: float = non_negative(0.1)
+    accel: float = non_negative(0.5)
+    steer: float = non_negative(5.0)
+    accel_rate: float = non_negative(2.0)
+    steer_rate: float = non_negative(200.0)
+    corner_quadratic: float = non_negative(100.0)
+    corner_linear: float = non_negative(1000.0)
+    path_demand: float = non_negative(1000.0)
+    slack_linear: float = non_negative(1000.0)
+    slack_quadratic: float = non_negative(100.0)
+    terminal: float = non_negative(1.0)
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            require_non_negative(name, getattr(self, name))
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,7 +126,7 @@ class MpcConfig:
     nominal_observability: float = within(1.0, 0.0, 1.0)
     corner_share: float = within(0.7, 0.0, 1.0, low_inclusive=False)
     path_demand_tolerance: float = within(0.05, 0.0, 1.0)
-    accel_min_mps2: float = -8.0
+    accel_min_mps2: float = negative(-8.0)
     accel_max_mps2: float = positive(3.0)
     steer_max_rad: float = positive(0.5)
     jerk_max_mps3: float = positive(10.0)
@@ -145,11 +144,11 @@ class MpcConfig:
     mu_init: float = positive(1e-2)
     time_budget_s: float = positive(0.05)
     solve_time_limit_s: float = positive(1.0)
-    enforce_time_budget: bool = False
-    rti_backup: bool = True
-    braking_floor_mps2: float = 0.5
+    enforce_time_budget: bool = flag(False)
+    rti_backup: bool = flag(True)
+    braking_floor_mps2: float = positive(0.5)
     compile_mode: CompileMode = CompileMode.AUTO
-    anticipation: bool = True
+    anticipation: bool = flag(True)
     smoothing: SmoothingConfig = field(
         default_factory=lambda: SmoothingConfig(speed_mps=0.5, trig=0.02, accel_mps2=0.5)
     )
@@ -157,7 +156,6 @@ class MpcConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        require_positive("-accel_min_mps2", -self.accel_min_mps2)
         if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
             raise ConfigError(f"qp_mode: {self.qp_mode!r} is not speed_abs, speed, balance, robust")
         if not isinstance(self.solver, SolverKind):

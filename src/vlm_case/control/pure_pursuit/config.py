@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 from vlm_case.validation import (
     check_fields,
+    negative,
     non_negative,
     positive,
-    require_positive,
 )
 
 
@@ -31,7 +31,7 @@ class PurePursuitConfig:
     min_lookahead_m: float = positive(5.0)
     speed_gain_per_s: float = non_negative(1.0)
     speed_integral_gain_per_s2: float = non_negative(0.1)
-    accel_min_mps2: float = -8.0
+    accel_min_mps2: float = negative(-8.0)
     accel_max_mps2: float = positive(3.0)
     steer_max_rad: float = positive(0.5)
     standstill_gap_m: float = non_negative(5.0)
@@ -40,4 +40,3 @@ class PurePursuitConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        require_positive("-accel_min_mps2", -self.accel_min_mps2)

@@ -8,9 +8,10 @@ from vlm_case.context.labels import TimeOfDay, Weather
 from vlm_case.control.pure_pursuit.config import PurePursuitConfig
 from vlm_case.validation import (
     check_fields,
+    count,
+    negative,
     non_negative,
     positive,
-    require_positive,
 )
 
 
@@ -64,19 +65,18 @@ class VlmMpcConfig:
             vehicle in the tree).
     """
 
-    horizon_steps: int = 20
+    horizon_steps: int = count(20, 2)
     step_s: float = positive(0.2)
     standstill_m: float = non_negative(4.2)
     min_headway_s: float = positive(1.0)
-    accel_min_mps2: float = -3.0
+    accel_min_mps2: float = negative(-3.0)
     accel_max_mps2: float = positive(2.5)
-    accel_rate_weight: float = 1.0
+    accel_rate_weight: float = non_negative(1.0)
     accel_lag_s: float = positive(0.2)
-    slack_weight: float = 1e4
+    slack_weight: float = positive(1e4)
     follow_range_m: float = positive(120.0)
     table: VlmMpcTableConfig = field(default_factory=VlmMpcTableConfig)
     steering: PurePursuitConfig = field(default_factory=PurePursuitConfig)
 
     def __post_init__(self) -> None:
         check_fields(self)
-        require_positive("-accel_min_mps2", -self.accel_min_mps2)
