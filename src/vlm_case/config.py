@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,7 @@ from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.loop.config import LoopConfig
 from vlm_case.sim.config import RoadConfig
-from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, to_plain
+from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, settings, to_plain
 from vlm_case.vehicle.config import VehicleConfig
 
 VehicleValue = Callable[[VehicleConfig], float]
@@ -88,7 +88,7 @@ DERIVED: tuple[tuple[str, str, str, VehicleValue, str], ...] = (
 """(section, field, source, its value, what to do instead): fields that copy another one."""
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class VlmCaseConfig:
     """Every parameter of a vlm-case run.
 

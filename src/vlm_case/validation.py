@@ -1,9 +1,10 @@
 """Boundary validation shared by every layer: field checks and strict config loading.
 
-Parameters in vlm-case are frozen dataclasses that validate themselves in ``__post_init__``
-with the helpers below, so a bad value is reported with the name of the field that holds it.
-A field's own range is declared with it (``speed_mps: float = positive(20.0)``) and checked
-by :func:`check_fields`; checks across fields stay in ``__post_init__``.
+Parameters in vlm-case are frozen dataclasses that validate themselves on construction, so a
+bad value is reported with the name of the field that holds it. A settings class is declared
+with :func:`settings`; a field's own range is declared with it (``speed_mps: float =
+positive(20.0)``) and checked by :func:`check_fields` before the class's own
+``__post_init__``, which holds the checks across fields.
 :func:`from_mapping` builds such a dataclass (recursively) from a plain mapping, the shape
 YAML gives, and rejects unknown keys instead of ignoring them: a typo in a config file is an
 error, never a silently used default.
@@ -18,7 +19,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, dataclass_transform
 
 import yaml
 
@@ -171,6 +172,24 @@ def check_fields(instance: Any) -> None:
         check = item.metadata.get("check")
         if check is not None:
             check(item.name, getattr(instance, item.name))
+
+
+@dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field,))
+def settings(cls: type[T]) -> type[T]:
+    """A settings class: a frozen, slotted dataclass whose fields' declared ranges
+    (:func:`positive`, :func:`within`, ...) are checked on construction, in declaration order,
+    before the class's own ``__post_init__`` (the checks across fields) runs."""
+    own = cls.__dict__.get("__post_init__")
+
+    def post_init(self: Any) -> None:
+        check_fields(self)
+        if own is not None:
+            own(self)
+
+    post_init.__name__ = post_init.__qualname__ = "__post_init__"
+    post_init.__doc__ = own.__doc__ if own is not None else None
+    cls.__post_init__ = post_init  # type: ignore[attr-defined]
+    return dataclasses.dataclass(frozen=True, slots=True)(cls)
 
 
 def from_mapping(cls: type[T], data: Any, *, path: str = "") -> T:

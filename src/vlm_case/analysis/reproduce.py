@@ -19,11 +19,7 @@ import time
 from pathlib import Path
 
 from vlm_case.analysis.figures import write_figures
-from vlm_case.analysis.perception_table import (
-    classifier_row,
-    published_rows,
-    write_table1,
-)
+from vlm_case.analysis.perception_table import classifier_row, published_rows, write_table1
 from vlm_case.analysis.report import ReproduceResult, write_report
 from vlm_case.analysis.tables import write_tables
 from vlm_case.config import VlmCaseConfig

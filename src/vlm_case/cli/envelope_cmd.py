@@ -7,12 +7,7 @@ import math
 
 from vlm_case.cli.output import CommandResult, add_json_flag, bounded_float, finite_float
 from vlm_case.config import VlmCaseConfig
-from vlm_case.envelope.envelope import (
-    DEFAULT_LANE_WIDTH_M,
-    Action,
-    LaneState,
-    evaluate_envelope,
-)
+from vlm_case.envelope.envelope import DEFAULT_LANE_WIDTH_M, Action, LaneState, evaluate_envelope
 from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.validation import ConfigError, InvalidInputError
 

@@ -9,31 +9,19 @@ visibility score per label), see :mod:`vlm_case.context.mapping`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
-from vlm_case.context.backends.config import (
-    OpenAIServerConfig,
-    SurrogateConfig,
-    TransformersConfig,
-)
+from vlm_case.context.backends.config import OpenAIServerConfig, SurrogateConfig, TransformersConfig
 from vlm_case.context.labels import RoadSurface
 from vlm_case.estimation.config import FrictionEstimateConfig
-from vlm_case.validation import (
-    ConfigError,
-    check_fields,
-    count,
-    flag,
-    non_negative,
-    positive,
-    within,
-)
+from vlm_case.validation import ConfigError, count, flag, non_negative, positive, settings, within
 
 BACKEND_NAMES = ("oracle", "surrogate", "classifier", "openai", "transformers")
 """The context backends a configuration may name (built by
 :mod:`vlm_case.context.backends.registry`)."""
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class SafeguardConfig:
     """How answers become the context in force: tighten at once, relax after confirmation.
 
@@ -56,11 +44,8 @@ class SafeguardConfig:
     relax_min_confidence: float = within(0.0, 0.0, 1.0)
     confirm_first_answer: bool = flag(False)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class ContextConfig:
     """Where the context comes from, and how it reaches the controller.
 
@@ -109,13 +94,12 @@ class ContextConfig:
     transformers: TransformersConfig = field(default_factory=TransformersConfig)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if self.backend not in BACKEND_NAMES:
             known = ", ".join(sorted(BACKEND_NAMES))
             raise ConfigError(f"backend: unknown context backend {self.backend!r}; known: {known}")
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class FrictionTableConfig:
     """Friction coefficient per road-surface label (paper: 0.8 / 0.4 / 0.2)."""
 
@@ -124,7 +108,6 @@ class FrictionTableConfig:
     snow: float = within(0.2, 0.0, 1.0, low_inclusive=False)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not self.dry >= self.wet >= self.snow:
             raise ConfigError(
                 f"friction: expected dry >= wet >= snow, got {self.dry}, {self.wet}, {self.snow}"
@@ -135,7 +118,7 @@ class FrictionTableConfig:
         return float(getattr(self, surface.value))
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class WeatherScoresConfig:
     """Visibility score per weather label."""
 
@@ -143,22 +126,16 @@ class WeatherScoresConfig:
     heavy_rain: float = within(0.5, 0.0, 1.0)
     dense_fog: float = within(0.5, 0.0, 1.0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class TimeOfDayScoresConfig:
     """Visibility score per time-of-day label."""
 
     day: float = within(1.0, 0.0, 1.0)
     night: float = within(0.5, 0.0, 1.0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class IlluminationScoresConfig:
     """Visibility score per illumination-assistance label (used at night only)."""
 
@@ -166,11 +143,8 @@ class IlluminationScoresConfig:
     partial: float = within(0.5, 0.0, 1.0)
     strong: float = within(1.0, 0.0, 1.0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class MappingConfig:
     """The calibrated tables of Phi."""
 

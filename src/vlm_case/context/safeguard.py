@@ -25,10 +25,7 @@ import enum
 from dataclasses import dataclass, replace
 
 from vlm_case.context.config import MappingConfig, SafeguardConfig
-from vlm_case.context.labels import (
-    ALL_CONTEXTS,
-    SceneContext,
-)
+from vlm_case.context.labels import ALL_CONTEXTS, SceneContext
 from vlm_case.context.mapping import friction_coeff, observability
 
 

@@ -6,12 +6,12 @@ controller from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from vlm_case.control.mpc.config import VARIANTS, MpcConfig, SolverKind
 from vlm_case.control.pure_pursuit.config import PurePursuitConfig
 from vlm_case.control.vlm_mpc.config import VlmMpcConfig
-from vlm_case.validation import ConfigError
+from vlm_case.validation import ConfigError, settings
 
 MPC_CONTROLLERS = frozenset(VARIANTS)
 """The controllers that solve the MPC (and so have a solver to choose)."""
@@ -23,7 +23,7 @@ SOLVERS = tuple(kind.value for kind in SolverKind)
 """Solver modes of the MPC controllers."""
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class ControllerConfig:
     """Which controller drives, and the settings of each.
 

@@ -14,10 +14,7 @@ from dataclasses import replace
 
 from vlm_case.control.base import Controller, ControlOutput, Observation, lane_state
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
-from vlm_case.envelope.anticipation import (
-    anticipation_accel_ceiling_mps2,
-    curve_speed_profile_mps,
-)
+from vlm_case.envelope.anticipation import anticipation_accel_ceiling_mps2, curve_speed_profile_mps
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.envelope.envelope import Action
 from vlm_case.envelope.parameters import EnvelopeParameters

@@ -4,20 +4,13 @@ U_safe, with their defaults (see docs/design.md, "The longitudinal distance" and
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from vlm_case.constants import GRAVITY_MPS2
-from vlm_case.validation import (
-    ConfigError,
-    check_fields,
-    flag,
-    non_negative,
-    positive,
-    within,
-)
+from vlm_case.validation import ConfigError, flag, non_negative, positive, settings, within
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class SmoothingConfig:
     """Widths of the smooth approximations of max, min and |.| (0 = exact, the default).
 
@@ -36,16 +29,13 @@ class SmoothingConfig:
     trig: float = non_negative(0.0)
     accel_mps2: float = non_negative(0.0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
-
     @property
     def is_exact(self) -> bool:
         """True when no expression is smoothed."""
         return self.speed_mps == 0.0 and self.trig == 0.0 and self.accel_mps2 == 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class EnvelopeConfig:
     """Physical and RSS parameters of U_safe = U_fric ∩ U_lon ∩ U_lat (the defaults and why:
     docs/design.md, "The envelope's defaults").
@@ -102,7 +92,6 @@ class EnvelopeConfig:
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not isinstance(self.smoothing, SmoothingConfig):
             raise ConfigError(f"smoothing: expected SmoothingConfig, got {self.smoothing!r}")
         if self.braking_floor_mps2 > min(self.max_brake_mps2, self.lead_max_brake_mps2):

@@ -7,18 +7,10 @@ estimator that reads it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from vlm_case.validation import (
-    check_fields,
-    flag,
-    non_negative,
-    positive,
-    within,
-)
+from vlm_case.validation import flag, non_negative, positive, settings, within
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class FrictionEstimateConfig:
     """The friction estimate from the car's dynamics (:mod:`vlm_case.estimation.friction`).
 
@@ -56,6 +48,3 @@ class FrictionEstimateConfig:
     yaw_rate_noise_radps: float = non_negative(0.002)
     side_slip_noise_rad: float = non_negative(0.005)
     imu_noise_mps2: float = non_negative(0.05)
-
-    def __post_init__(self) -> None:
-        check_fields(self)

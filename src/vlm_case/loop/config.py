@@ -3,12 +3,10 @@ loading the simulator)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from vlm_case.validation import check_fields, non_negative, positive
+from vlm_case.validation import non_negative, positive, settings
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class LoopConfig:
     """How a run is simulated: clocks, start, preview, timeout, seeded noise.
 
@@ -45,6 +43,3 @@ class LoopConfig:
     offset_noise_m: float = non_negative(0.01)
     heading_noise_rad: float = non_negative(0.002)
     speed_noise_mps: float = non_negative(0.05)
-
-    def __post_init__(self) -> None:
-        check_fields(self)

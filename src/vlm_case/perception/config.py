@@ -7,13 +7,11 @@ them beside the weights it writes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from vlm_case.context.backends.config import TransformersConfig
-from vlm_case.validation import ConfigError, check_fields, count, non_negative, positive, within
+from vlm_case.validation import ConfigError, count, non_negative, positive, settings, within
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class ClassifierTrainingConfig:
     """How the classifier is trained.
 
@@ -33,11 +31,8 @@ class ClassifierTrainingConfig:
     seed: int = count(0, 0)
     threads: int = count(0, 0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class FinetuneConfig:
     """How the adapter is trained (defaults: the paper's recipe).
 
@@ -78,7 +73,6 @@ class FinetuneConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if self.val_frames is not None and self.val_frames < 1:
             raise ConfigError(f"val_frames: expected >= 1 or none, got {self.val_frames}")
         # The device, dtype and pixel limit are checked as the backend checks them.

@@ -3,13 +3,13 @@ have (the physics, apart from the perception mapping Phi)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from vlm_case.context.labels import RoadSurface
-from vlm_case.validation import check_fields, within
+from vlm_case.validation import settings, within
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class SurfaceFrictionConfig:
     """The true tyre-road friction coefficient of each surface (CARLA's calibration)."""
 
@@ -17,15 +17,12 @@ class SurfaceFrictionConfig:
     wet: float = within(0.4, 0.0, 1.5, low_inclusive=False)
     snow: float = within(0.2, 0.0, 1.5, low_inclusive=False)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
-
     def of(self, surface: RoadSurface) -> float:
         """The friction coefficient of a surface."""
         return float(getattr(self, surface.value))
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class RoadConfig:
     """The world's road: the friction its surfaces really have.
 

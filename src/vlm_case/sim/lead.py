@@ -19,15 +19,9 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 from vlm_case.constants import GRAVITY_MPS2
-from vlm_case.validation import (
-    check_fields,
-    non_negative,
-    positive,
-    within,
-)
+from vlm_case.validation import non_negative, positive, settings, within
 
 
 class LeadProfile(enum.StrEnum):
@@ -44,7 +38,7 @@ class LeadBrakeModel(enum.StrEnum):
     IDEAL = "ideal"  # as commanded on any surface (a stress test)
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class LeadSpec:
     """A lead vehicle's profile.
 
@@ -69,7 +63,6 @@ class LeadSpec:
     friction_efficiency: float = within(0.95, 0.0, 1.0, low_inclusive=False)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not isinstance(self.profile, LeadProfile):
             raise ValueError(f"profile: expected one of {', '.join(LeadProfile)}")
         if not isinstance(self.brake_model, LeadBrakeModel):

@@ -7,20 +7,20 @@ Reading it needs no CasADi.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from vlm_case.validation import (
-    check_fields,
     finite,
     flag,
     non_negative,
     positive,
     require_in_range,
+    settings,
     within,
 )
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class TyreConfig:
     """Magic-formula coefficients (CommonRoad's ADAMS set; peak factors set by mu at run time)."""
 
@@ -48,11 +48,8 @@ class TyreConfig:
     r_vy5: float = finite(1.9)
     r_vy6: float = finite(-10.704)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class VehicleConfig:
     """A mid-size sedan close to the paper's: the one definition of the ego vehicle.
 
@@ -104,7 +101,6 @@ class VehicleConfig:
     tyre: TyreConfig = field(default_factory=TyreConfig)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if self.brake_front_share is not None:
             require_in_range("brake_front_share", self.brake_front_share, 0.0, 1.0)
 

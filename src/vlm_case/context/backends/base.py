@@ -10,6 +10,8 @@ it can reach the safeguard (:func:`validate_answer`); nothing a backend returns 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -17,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
+from vlm_case.context.parser import ContextParseError, parse_context
 from vlm_case.validation import UnavailableError
 
 Image = NDArray[np.uint8]
@@ -134,3 +137,57 @@ def check_image(image: object, size: tuple[int, int]) -> Image:
     if image.shape != (height, width, 3):
         raise ValueError(f"image: expected shape ({height}, {width}, 3), got {image.shape}")
     return image
+
+
+def check_frame(image: object) -> Image:
+    """``image`` as an H x W x 3 ``uint8`` array of any size (what an evaluation reads).
+
+    Raises:
+        ValueError: wrong type, dtype or shape (the message says which).
+    """
+    if not isinstance(image, np.ndarray) or image.ndim != 3:
+        raise ValueError("image: expected an H x W x 3 uint8 array")
+    return check_image(image, (image.shape[1], image.shape[0]))
+
+
+@dataclass(frozen=True, slots=True)
+class FrameReading:
+    """What an image reader made of one checked frame: the context (or None, with the
+    error), a confidence per field, and its raw output for the log."""
+
+    context: SceneContext | None
+    confidence: dict[str, float]
+    raw: str = ""
+    error: str = ""
+
+
+def reading_of_text(text: str) -> FrameReading:
+    """A model's text answer, parsed strictly: its context with confidence 1 per field (a
+    text answer carries no calibrated probability: 1 says "as answered", the safeguard does
+    the rest), or why it is not a valid answer."""
+    try:
+        context = parse_context(text)
+    except ContextParseError as error:
+        return FrameReading(None, {}, text, f"invalid answer ({error.kind}): {error}")
+    return FrameReading(context, dict.fromkeys(FIELD_TYPES, 1.0), text)
+
+
+def answer_frame(
+    request: ContextRequest, size: tuple[int, int], read: Callable[[Image], FrameReading]
+) -> BackendAnswer:
+    """The answer of a reader of ``size`` frames to one request: a frame of the wrong type or
+    size is refused (an answer with the error, no latency); any other is ``read``, timed."""
+    start = time.perf_counter()
+    try:
+        image = check_image(request.image, size)
+    except ValueError as bad_image:
+        return BackendAnswer(request.frame_id, None, error=str(bad_image))
+    reading = read(image)
+    return BackendAnswer(
+        request.frame_id,
+        reading.context,
+        reading.confidence,
+        time.perf_counter() - start,
+        raw=reading.raw,
+        error=reading.error,
+    )

@@ -9,7 +9,6 @@ this module.
 
 from __future__ import annotations
 
-import time
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,10 @@ from vlm_case.context.backends.base import (
     BackendAnswer,
     BackendError,
     ContextRequest,
-    check_image,
+    FrameReading,
+    Image,
+    answer_frame,
+    check_frame,
 )
 from vlm_case.context.backends.classifier_net import (
     LABELS,
@@ -84,9 +86,7 @@ class ClassifierBackend:
         Raises:
             ValueError: the image is not an H x W x 3 uint8 array.
         """
-        if not isinstance(image, np.ndarray) or image.ndim != 3:
-            raise ValueError("image: expected an H x W x 3 uint8 array")
-        frame = check_image(image, (image.shape[1], image.shape[0]))
+        frame = check_frame(image)
         logits = forward(self.weights, prepare_input(frame))
         labels, confidence = {}, {}
         for name, values in LABELS.items():
@@ -98,16 +98,8 @@ class ClassifierBackend:
 
     def infer(self, request: ContextRequest) -> BackendAnswer:
         """Read one requested frame (a frame of the wrong size or type is refused)."""
-        start = time.perf_counter()
-        try:
-            image = check_image(request.image, FRAME_SIZE)
-            context, confidence = self.predict(image)
-        except ValueError as error:
-            return BackendAnswer(request.frame_id, None, error=str(error))
-        return BackendAnswer(
-            request.frame_id,
-            context,
-            confidence,
-            latency_s=time.perf_counter() - start,
-            raw="/".join(context.to_json_dict().values()),
-        )
+        return answer_frame(request, FRAME_SIZE, self._reading)
+
+    def _reading(self, image: Image) -> FrameReading:
+        context, confidence = self.predict(image)
+        return FrameReading(context, confidence, "/".join(context.to_json_dict().values()))

@@ -5,17 +5,8 @@ server and the in-process transformers model (``context.surrogate``, ``context.o
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
 
-from vlm_case.validation import (
-    ConfigError,
-    check_fields,
-    count,
-    flag,
-    non_negative,
-    positive,
-    within,
-)
+from vlm_case.validation import ConfigError, count, flag, non_negative, positive, settings, within
 
 
 class SurrogateErrorMode(enum.StrEnum):
@@ -26,7 +17,7 @@ class SurrogateErrorMode(enum.StrEnum):
     FOG_AS_CLEAR = "fog_as_clear"  # a wrong weather is clear (fog or rain read as clear)
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class SurrogateConfig:
     """A stand-in for a VLM: each field right with its measured accuracy, late as measured.
 
@@ -59,7 +50,6 @@ class SurrogateConfig:
     error_mode: SurrogateErrorMode = SurrogateErrorMode.UNIFORM
 
     def __post_init__(self) -> None:
-        check_fields(self)
         mode: object = self.error_mode  # annotations are promises; check the value
         if not isinstance(mode, SurrogateErrorMode):
             known = ", ".join(member.value for member in SurrogateErrorMode)
@@ -83,7 +73,7 @@ class StructuredOutput(enum.StrEnum):
     NONE = "none"  # free text, checked by the parser alone
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class OpenAIServerConfig:
     """The ``openai`` backend: a VLM behind an OpenAI-compatible chat-completions server.
 
@@ -113,7 +103,6 @@ class OpenAIServerConfig:
     latency_s: float = non_negative(1.24)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not self.base_url.startswith(("http://", "https://")):
             raise ConfigError(f"base_url: expected http(s)://..., got {self.base_url!r}")
         if not self.model:
@@ -139,7 +128,7 @@ class Decoding(enum.StrEnum):
 _DTYPES = ("auto", "bfloat16", "float16", "float32")
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class TransformersConfig:
     """The ``transformers`` backend: a Qwen3-VL checkpoint run in this process.
 
@@ -174,7 +163,6 @@ class TransformersConfig:
     latency_s: float = non_negative(1.18)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not isinstance(self.model, str) or not self.model.strip():
             raise ConfigError("model: must be a checkpoint folder or a hub id")
         if self.adapter is not None and (not isinstance(self.adapter, str) or not self.adapter):

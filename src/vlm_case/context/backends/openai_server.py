@@ -28,11 +28,13 @@ from vlm_case.context.backends.base import (
     BackendAnswer,
     BackendError,
     ContextRequest,
-    check_image,
+    FrameReading,
+    Image,
+    answer_frame,
+    reading_of_text,
 )
 from vlm_case.context.backends.config import OpenAIServerConfig, StructuredOutput
 from vlm_case.context.labels import FIELD_TYPES
-from vlm_case.context.parser import ContextParseError, parse_context
 from vlm_case.context.prompt import CONTEXT_PROMPT
 
 
@@ -124,29 +126,15 @@ class OpenAIServerBackend:
 
     def infer(self, request: ContextRequest) -> BackendAnswer:
         """Ask the server about one frame; every failure is an answer with its error."""
-        start = time.perf_counter()
-        try:
-            image = check_image(request.image, self.image_size)
-        except ValueError as bad_image:
-            return BackendAnswer(request.frame_id, None, error=str(bad_image))
+        return answer_frame(request, self.image_size, self._reading)
+
+    def _reading(self, image: Image) -> FrameReading:
+        """The server's answer about a checked frame, parsed strictly (a server gives no
+        per-field probabilities through this protocol)."""
         text, failure = self._ask(self.request_body(image))
-        latency = time.perf_counter() - start
         if text is None:
-            return BackendAnswer(request.frame_id, None, latency_s=latency, error=failure)
-        try:
-            context = parse_context(text)
-        except ContextParseError as parse_error:
-            return BackendAnswer(
-                request.frame_id,
-                None,
-                latency_s=latency,
-                raw=text,
-                error=f"invalid answer ({parse_error.kind}): {parse_error}",
-            )
-        # A server gives no per-field probabilities through this protocol: confidence 1
-        # says "as answered"; the safeguard does the rest.
-        confidence = dict.fromkeys(FIELD_TYPES, 1.0)
-        return BackendAnswer(request.frame_id, context, confidence, latency, raw=text)
+            return FrameReading(None, {}, error=failure)
+        return reading_of_text(text)
 
     def _ask(self, body: dict[str, Any]) -> tuple[str | None, str]:
         """The answer's text, or None and why, after the retries."""

@@ -10,15 +10,20 @@ transformers, peft); a GPU for the real 8B model.
 from __future__ import annotations
 
 import threading
-import time
 from typing import Any
 
 import numpy as np
 
-from vlm_case.context.backends.base import BackendAnswer, ContextRequest, check_image
+from vlm_case.context.backends.base import (
+    BackendAnswer,
+    ContextRequest,
+    FrameReading,
+    answer_frame,
+    check_frame,
+    reading_of_text,
+)
 from vlm_case.context.backends.config import Decoding, TransformersConfig
-from vlm_case.context.labels import FIELD_TYPES, SceneContext
-from vlm_case.context.parser import ContextParseError, parse_context
+from vlm_case.context.labels import SceneContext
 from vlm_case.context.prompt import CONTEXT_PROMPT
 
 
@@ -71,46 +76,29 @@ class TransformersBackend:
         del rng
         return self.config.latency_s
 
-    def read(self, image: np.ndarray) -> tuple[SceneContext | None, dict[str, float], str, str]:
-        """Context (or None), confidence, raw text and error for one frame of any size."""
+    def read(self, image: np.ndarray) -> FrameReading:
+        """Context (or None, with the error), confidence and raw text for one frame of any
+        size."""
         with self._lock:
             return self._read(image)
 
-    def _read(self, image: np.ndarray) -> tuple[SceneContext | None, dict[str, float], str, str]:
+    def _read(self, image: np.ndarray) -> FrameReading:
         from vlm_case.context.backends.vlm_decoding import constrained_answer, free_answer
 
         inputs = self.processor.encode(image, self.prompt)
         if self.config.decoding is Decoding.CONSTRAINED:
             reading = constrained_answer(self.model, self.processor, inputs)
             context = SceneContext.from_labels(**reading.labels)
-            return context, reading.confidence, reading.text, ""
-        text = free_answer(self.model, self.processor, inputs, self.config.max_new_tokens)
-        try:
-            context = parse_context(text)
-        except ContextParseError as error:
-            return None, {}, text, f"invalid answer ({error.kind}): {error}"
-        # Greedy text carries no calibrated probability: confidence 1 means "as answered".
-        return context, dict.fromkeys(FIELD_TYPES, 1.0), text, ""
+            return FrameReading(context, reading.confidence, reading.text)
+        return reading_of_text(
+            free_answer(self.model, self.processor, inputs, self.config.max_new_tokens)
+        )
 
     def infer(self, request: ContextRequest) -> BackendAnswer:
         """Read one frame of the configured size; every failure is an answer with its error."""
-        start = time.perf_counter()
-        try:
-            image = check_image(request.image, self.image_size)
-        except ValueError as bad_image:
-            return BackendAnswer(request.frame_id, None, error=str(bad_image))
-        context, confidence, text, error = self.read(image)
-        latency = time.perf_counter() - start
-        return BackendAnswer(request.frame_id, context, confidence, latency, raw=text, error=error)
+        return answer_frame(request, self.image_size, self.read)
 
     def predict(self, image: Any) -> tuple[SceneContext | None, dict[str, float]]:
         """The evaluation reader's interface: a frame of any size (H x W x 3, uint8)."""
-        if (
-            not isinstance(image, np.ndarray)
-            or image.dtype != np.uint8
-            or image.ndim != 3
-            or image.shape[2] != 3
-        ):
-            raise ValueError("image: expected an H x W x 3 uint8 array")
-        context, confidence, _, _ = self.read(image)
-        return context, confidence
+        reading = self.read(check_frame(image))
+        return reading.context, reading.confidence

@@ -13,12 +13,12 @@ from vlm_case.codegen import CompileMode
 from vlm_case.envelope.config import EnvelopeConfig, SmoothingConfig
 from vlm_case.validation import (
     ConfigError,
-    check_fields,
     count,
     flag,
     negative,
     non_negative,
     positive,
+    settings,
     within,
 )
 
@@ -31,7 +31,7 @@ class SolverKind(enum.StrEnum):
     IPOPT = "ipopt"  # interior point to convergence, warm-started: the reference
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class MpcWeightsConfig:
     """Cost weights (lane keeping 20, a strong cornering penalty, terminal weight 1: see
     docs/design.md, "What a prototype of the loop taught")."""
@@ -51,11 +51,8 @@ class MpcWeightsConfig:
     slack_quadratic: float = non_negative(100.0)
     terminal: float = non_negative(1.0)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class MpcConfig:
     """The settings every MPC variant shares (the variants differ only in :class:`VariantFlags`).
 
@@ -155,7 +152,6 @@ class MpcConfig:
     weights: MpcWeightsConfig = field(default_factory=MpcWeightsConfig)
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
             raise ConfigError(f"qp_mode: {self.qp_mode!r} is not speed_abs, speed, balance, robust")
         if not isinstance(self.solver, SolverKind):

@@ -3,17 +3,10 @@ VLM-MPC's lateral tracker ``controller.vlm_mpc.steering``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from vlm_case.validation import (
-    check_fields,
-    negative,
-    non_negative,
-    positive,
-)
+from vlm_case.validation import negative, non_negative, positive, settings
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class PurePursuitConfig:
     """Gains and limits of the reference controller.
 
@@ -37,6 +30,3 @@ class PurePursuitConfig:
     standstill_gap_m: float = non_negative(5.0)
     time_gap_s: float = non_negative(1.5)
     gap_gain_per_s: float = non_negative(0.3)
-
-    def __post_init__(self) -> None:
-        check_fields(self)

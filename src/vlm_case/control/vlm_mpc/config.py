@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from vlm_case.context.labels import TimeOfDay, Weather
 from vlm_case.control.pure_pursuit.config import PurePursuitConfig
-from vlm_case.validation import (
-    check_fields,
-    count,
-    negative,
-    non_negative,
-    positive,
-)
+from vlm_case.validation import count, negative, non_negative, positive, settings
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class VlmMpcChoiceConfig:
     """What VLM-MPC's model answers for a context (its ``[Q, R, Q_h, v_des, h]``)."""
 
@@ -25,11 +19,8 @@ class VlmMpcChoiceConfig:
     speed_factor: float = positive(1.0)
     headway_s: float = positive(2.6)
 
-    def __post_init__(self) -> None:
-        check_fields(self)
 
-
-@dataclass(frozen=True, slots=True)
+@settings
 class VlmMpcTableConfig:
     """Context -> choice: clear days keep the defaults; rain, fog and night lengthen the
     headway a little. No entry looks at the road surface: VLM-MPC has no friction model."""
@@ -49,7 +40,7 @@ class VlmMpcTableConfig:
         return self.clear_day
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class VlmMpcConfig:
     """VLM-MPC's fixed settings (the published ones as defaults).
 
@@ -77,6 +68,3 @@ class VlmMpcConfig:
     follow_range_m: float = positive(120.0)
     table: VlmMpcTableConfig = field(default_factory=VlmMpcTableConfig)
     steering: PurePursuitConfig = field(default_factory=PurePursuitConfig)
-
-    def __post_init__(self) -> None:
-        check_fields(self)

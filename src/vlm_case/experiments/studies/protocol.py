@@ -25,11 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from vlm_case.analysis.sections import (
-    figure_links,
-    study_section,
-    write_study_outputs,
-)
+from vlm_case.analysis.sections import figure_links, study_section, write_study_outputs
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec

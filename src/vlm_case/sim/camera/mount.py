@@ -13,17 +13,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlm_case.sim.route import Route
-from vlm_case.validation import (
-    InvalidInputError,
-    check_fields,
-    positive,
-    within,
-)
+from vlm_case.validation import InvalidInputError, positive, settings, within
 
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class CameraMount:
     """Where the front camera sits on the ego (CARLA-like hood camera).
 
@@ -43,7 +38,6 @@ class CameraMount:
     far_m: float = 1500.0
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if self.far_m <= self.near_m:
             raise InvalidInputError("far_m: must exceed near_m")
 

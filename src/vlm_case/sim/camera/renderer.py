@@ -23,11 +23,7 @@ from numpy.typing import NDArray
 
 from vlm_case.sim.camera import shaders
 from vlm_case.sim.camera.appearance import Appearance
-from vlm_case.sim.camera.mount import (
-    CameraMount,
-    CameraPose,
-    camera_pose,
-)
+from vlm_case.sim.camera.mount import CameraMount, CameraPose, camera_pose
 from vlm_case.sim.camera.scene import SceneGeometry, SceneLayout, build_scene
 from vlm_case.sim.camera.uniforms import post_defines, post_uniforms, scene_defines, scene_uniforms
 from vlm_case.sim.route import Route

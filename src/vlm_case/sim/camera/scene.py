@@ -19,11 +19,7 @@ from numpy.typing import NDArray
 
 from vlm_case.sim.lead import LeadSpec
 from vlm_case.sim.route import Route
-from vlm_case.validation import (
-    check_fields,
-    non_negative,
-    positive,
-)
+from vlm_case.validation import non_negative, positive, settings
 from vlm_case.vehicle.config import VehicleConfig
 
 FloatArray = NDArray[np.float32]
@@ -45,7 +41,7 @@ LAMP_SETBACK_M = 1.0
 """Streetlight poles stand this far outside the road's right edge."""
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class SceneLayout:
     """The road as drawn around the route's lane (the ego's).
 
@@ -66,9 +62,6 @@ class SceneLayout:
     behind_m: float = non_negative(15.0)
     step_m: float = positive(2.0)
     barriers: bool = False
-
-    def __post_init__(self) -> None:
-        check_fields(self)
 
     def road_edges_m(self, lane_width_m: float) -> tuple[float, float]:
         """Lateral offsets of the paved road's right and left edges from the ego lane centre."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
 
 from vlm_case.context.labels import (
     IlluminationAssistance,
@@ -22,7 +21,7 @@ from vlm_case.context.labels import (
     TimeOfDay,
     Weather,
 )
-from vlm_case.validation import ConfigError, check_fields, within
+from vlm_case.validation import ConfigError, settings, within
 
 FOG_EXTINCTION_MAX_PER_M = 0.06
 """Extinction coefficient at fog_density 100 (a visibility 3 / sigma of 50 m); it scales with
@@ -43,7 +42,7 @@ class VehicleLights(enum.StrEnum):
     HIGH = "high"  # main beams (a long reach)
 
 
-@dataclass(frozen=True, slots=True)
+@settings
 class CarlaConditions:
     """CARLA's weather parameters plus the snow overlay and light settings (all validated)."""
 
@@ -62,7 +61,6 @@ class CarlaConditions:
     vehicle_lights: VehicleLights = VehicleLights.OFF
 
     def __post_init__(self) -> None:
-        check_fields(self)
         if not isinstance(self.vehicle_lights, VehicleLights):
             raise ConfigError(f"vehicle_lights: expected one of {', '.join(VehicleLights)}")
 
