@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.hostile import snapshot
 from vlm_case.cli.main import main
 
 
@@ -301,6 +302,24 @@ def test_run_and_plot_bad_input_exit_2(
     code, _, err = _run(capsys, argv.replace("OUT", str(tmp_path / "x")))
     assert code == 2
     assert fragment in err
+
+
+def test_run_overwrite_refuses_a_users_folder_and_leaves_it_whole(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    folder = tmp_path / "F"
+    (folder / "sub").mkdir(parents=True)
+    (folder / "thesis.tex").write_text("years of work")
+    (folder / "sub" / "n.txt").write_text("notes")
+    (folder / "summary.json").write_text("{}")
+    before = snapshot(folder)
+    argv = "run --town town03 --scenario N1 --speed-kph 30 --context oracle --overwrite --out"
+    code, _, err = _run(capsys, [*argv.split(), str(folder)])
+    assert code == 2
+    assert "did not write" in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+    assert snapshot(folder) == before
 
 
 def test_run_rejects_unknown_towns_and_controllers(capsys: pytest.CaptureFixture[str]) -> None:

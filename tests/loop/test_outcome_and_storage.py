@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from tests.hostile import snapshot
 from vlm_case.config import VlmCaseConfig, load_config
 from vlm_case.episode.compose import run_episode
 from vlm_case.episode.result import EpisodeResult
@@ -132,7 +134,7 @@ def test_only_run_folders_are_replaced(result: EpisodeResult, tmp_path: Path) ->
     precious = tmp_path / "home"
     precious.mkdir()
     (precious / "thesis.tex").write_text("years of work")
-    with pytest.raises(RunFileError, match="not a vlm-case run folder"):
+    with pytest.raises(RunFileError, match="did not write"):
         write_run(result, precious, overwrite=True)
     assert (precious / "thesis.tex").read_text() == "years of work"
     a_file = tmp_path / "file"
@@ -141,6 +143,63 @@ def test_only_run_folders_are_replaced(result: EpisodeResult, tmp_path: Path) ->
         write_run(result, a_file)
     with pytest.raises(RunFileError, match="a parent is a file"):
         write_run(result, a_file / "run")
+
+
+def _users_folder(root: Path) -> Path:
+    """A folder of a user's that happens to hold files named like a run's."""
+    folder = root / "home"
+    (folder / "sub").mkdir(parents=True)
+    (folder / "thesis.tex").write_text("years of work")
+    (folder / "sub" / "n.txt").write_text("notes")
+    (folder / "summary.json").write_text('{"mine": true}')
+    (folder / "log.parquet").write_bytes(b"not a log")
+    return folder
+
+
+@pytest.mark.parametrize(
+    "variant", ["as is", "only run names", "a forged summary", "a run plus a file"]
+)
+def test_overwrite_never_deletes_a_folder_the_tool_did_not_write(
+    result: EpisodeResult, stored: Path, tmp_path: Path, variant: str
+) -> None:
+    folder = _users_folder(tmp_path)
+    if variant == "only run names":  # nothing but run-named files, not written by the tool
+        for name in ("thesis.tex", "sub/n.txt", "sub"):
+            path = folder / name
+            path.rmdir() if path.is_dir() else path.unlink()
+        (folder / "config.yaml").write_text("mine: 1\n")
+    elif variant == "a forged summary":  # a summary naming a run, but not this config
+        for name in ("thesis.tex", "sub/n.txt", "sub", "summary.json", "log.parquet"):
+            path = folder / name
+            path.rmdir() if path.is_dir() else path.unlink()
+        for name in ("log.parquet", "config.yaml"):
+            (folder / name).write_bytes((stored / name).read_bytes())
+        summary = json.loads((stored / "summary.json").read_text())
+        (folder / "summary.json").write_text(json.dumps({**summary, "config_sha256": "0" * 64}))
+    elif variant == "a run plus a file":  # the tool's run, with a user's file put beside it
+        shutil.rmtree(folder)
+        shutil.copytree(stored, folder)
+        (folder / "notes.md").write_text("my notes on this run")
+    before = snapshot(folder)
+    with pytest.raises(RunFileError, match="refusing to replace it"):
+        write_run(result, folder, overwrite=True)
+    assert snapshot(folder) == before
+    assert sorted(p.name for p in folder.parent.iterdir() if p.name.startswith(".")) == []
+
+
+def test_a_folder_that_changes_during_the_run_is_left_as_it_is(
+    stored: Path, result: EpisodeResult
+) -> None:
+    def write_while_the_user_adds_a_file() -> None:
+        with run_directory(stored, overwrite=True) as staging:
+            write_run_files(result, staging)
+            (stored / "draft.txt").write_text("written while the run ran")
+
+    with pytest.raises(RunFileError, match="changed while the run ran"):
+        write_while_the_user_adds_a_file()
+    assert (stored / "draft.txt").read_text() == "written while the run ran"
+    assert read_run(stored).summary["run_id"]  # the old run, whole
+    assert sorted(p.name for p in stored.parent.iterdir()) == ["run"]
 
 
 def test_a_failed_write_leaves_the_old_run_whole(stored: Path, result: EpisodeResult) -> None:

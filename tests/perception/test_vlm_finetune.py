@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from tests.hostile import snapshot
 from vlm_case.cli.main import main
 from vlm_case.context.answer import answer_text
 from vlm_case.context.backends.config import TransformersConfig
@@ -230,10 +231,49 @@ def test_other_settings_or_a_foreign_folder_are_refused(
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
-    with pytest.raises(InvalidInputError, match="not a fine-tuning folder"):
+    with pytest.raises(InvalidInputError, match="did not write"):
         finetune(str(tiny_vlm), handful, foreign, _settings(steps=1), overwrite=True)
     assert (foreign / "notes.txt").read_text() == "mine"
     shutil.rmtree(out)
+
+
+def test_overwrite_deletes_only_a_fine_tuning_folder_and_only_after_the_model_loads(
+    tiny_vlm: Path, handful: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    finetune(str(tiny_vlm), handful, out, _settings(steps=1, eval_every=1))
+    # A missing model is found before the folder is touched.
+    before = snapshot(out)
+    capsys.readouterr()
+    argv = ["vlm", "finetune", "--model", str(tmp_path / "no-model"), "--data", str(handful)]
+    code = main([*argv, "--out", str(out), "--overwrite", "--device", "cpu"])
+    err = capsys.readouterr().err
+    assert code in (1, 2)
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert snapshot(out) == before
+    # A user's file beside the run: the folder is refused whole.
+    (out / "thesis.tex").write_text("years of work")
+    before = snapshot(out)
+    with pytest.raises(InvalidInputError, match=r"did not write \(thesis.tex\)"):
+        finetune(str(tiny_vlm), handful, out, _settings(steps=1), overwrite=True)
+    assert snapshot(out) == before
+    # A folder with a marker of someone else's making and a subfolder of theirs.
+    foreign = tmp_path / "foreign"
+    (foreign / "sub").mkdir(parents=True)
+    (foreign / "sub" / "n.txt").write_text("notes")
+    (foreign / "finetune.json").write_text('{"identity": {}}')
+    before = snapshot(foreign)
+    with pytest.raises(InvalidInputError, match="did not write"):
+        finetune(str(tiny_vlm), handful, foreign, _settings(steps=1), overwrite=True)
+    assert snapshot(foreign) == before
+    # The tool's own folder is restarted.
+    (out / "thesis.tex").unlink()
+    report = finetune(
+        str(tiny_vlm), handful, out, _settings(steps=1, eval_every=1, seed=5), overwrite=True
+    )
+    assert report.resumed_from == 0
+    assert json.loads((out / "finetune.json").read_text())["status"] == "done"
 
 
 @pytest.mark.parametrize(("extra", "named"), [(["--steps", "0"], "steps"), ([], "train.jsonl")])

@@ -140,10 +140,10 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
 def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Draw a stored run."""
     from vlm_case.analysis.plot import plot_run  # loads matplotlib
-    from vlm_case.episode.storage import read_run
+    from vlm_case.episode.storage import PLOT_FILE, read_run
 
     del config
     run = read_run(args.directory)
-    out = args.out if args.out is not None else args.directory / "run.png"
+    out = args.out if args.out is not None else args.directory / PLOT_FILE
     plot_run(run, out)
     return CommandResult(text=f"wrote {out}", data={"png": str(out)})

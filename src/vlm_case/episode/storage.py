@@ -31,6 +31,7 @@ import pyarrow.parquet as pq
 
 from vlm_case.config import dump_config
 from vlm_case.episode.result import EpisodeResult
+from vlm_case.folders import MARKER_MAX_BYTES, Ownership, refusal, remove_owned
 from vlm_case.loop.log_schema import (
     COLUMN_KINDS,
     LOG_COLUMNS,
@@ -45,6 +46,10 @@ LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
 CONFIG_FILE = "config.yaml"
 RUN_FILES = (LOG_FILE, SUMMARY_FILE, CONFIG_FILE)
+VIDEO_FILES = ("video.mp4", "video.gif")
+"""The names ``vlm-case run --video auto`` gives a run's video inside its folder."""
+PLOT_FILE = "run.png"
+"""Where ``vlm-case plot`` draws a run by default: inside its folder."""
 SUMMARY_KEYS = ("scenario_id", "controller", "seed", "outcome", "route_start_s_m", "run_id")
 """Summary fields every reader relies on."""
 
@@ -66,10 +71,36 @@ class StoredRun:
     config: dict[str, Any]
 
 
-def _is_run_folder(directory: Path) -> bool:
-    """True for an empty folder or one that holds nothing but a vlm-case run's files."""
-    names = {path.name for path in directory.iterdir()}
-    return not names or SUMMARY_FILE in names or LOG_FILE in names
+def _is_run_marker(summary: bytes, directory: Path) -> bool:
+    """Whether a folder's ``summary.json`` is one this tool wrote for the folder's
+    ``config.yaml``: a run id and the digest of that configuration."""
+    try:
+        value = json.loads(summary)
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    if not isinstance(value, dict):
+        return False
+    run_id, digest = value.get("run_id"), value.get("config_sha256")
+    if not (isinstance(run_id, str) and len(run_id) == 32 and _is_hex(run_id)):
+        return False
+    config = directory / CONFIG_FILE
+    if config.is_symlink() or not config.is_file() or config.stat().st_size > MARKER_MAX_BYTES:
+        return False
+    return digest == hashlib.sha256(config.read_bytes()).hexdigest()
+
+
+def _is_hex(text: str) -> bool:
+    return all(character in "0123456789abcdef" for character in text)
+
+
+RUN_FOLDER = Ownership(
+    what="a vlm-case run folder",
+    marker=SUMMARY_FILE,
+    is_marker=_is_run_marker,
+    files=frozenset({*RUN_FILES, *VIDEO_FILES, PLOT_FILE}),
+)
+"""A run folder: its summary names a run id and the digest of its config.yaml, and it holds
+nothing but the run's files (and its video and plot)."""
 
 
 def _remove_stale_siblings(directory: Path) -> None:
@@ -80,7 +111,10 @@ def _remove_stale_siblings(directory: Path) -> None:
             continue
         if _process_alive(int(pid)):
             continue
-        shutil.rmtree(sibling, ignore_errors=True)
+        if kind.endswith(".staging"):
+            shutil.rmtree(sibling, ignore_errors=True)  # a name only this tool gives
+        else:
+            remove_owned(sibling, RUN_FOLDER)  # a replaced run: only its files
 
 
 def _process_alive(pid: int) -> bool:
@@ -98,11 +132,15 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
     """A staging folder for a run's files, renamed into ``directory`` when the block ends.
 
     The checks happen on entry, before any simulation: the target must not exist (unless
-    ``overwrite`` and it is a run folder), its parent must be a writable folder. If the block
-    raises, the staging folder is removed and the target is left as it was.
+    ``overwrite`` and it is a run folder this tool wrote, holding nothing else), its parent
+    must be a writable folder. They are made again before the target is replaced, so a
+    folder that changed while the run ran is left as it is. If the block raises, the staging
+    folder is removed and the target is left as it was. Of a replaced folder only the run's
+    own files are deleted.
 
     Raises:
-        RunFileError: the target exists, is a file, lies under a file or is not writable.
+        RunFileError: the target exists (and is not a run folder, or ``overwrite`` is off),
+            is a file, lies under a file or is not writable.
     """
     directory = Path(directory)
     if directory.exists():
@@ -110,10 +148,7 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
             raise RunFileError(f"{directory}: exists and is not a folder")
         if not overwrite:
             raise RunFileError(f"{directory}: already exists (pass --overwrite to replace it)")
-        if not _is_run_folder(directory):
-            raise RunFileError(
-                f"{directory}: exists and is not a vlm-case run folder; refusing to replace it"
-            )
+        _check_replaceable(directory)
     parent = directory.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -132,6 +167,8 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
         raise RunFileError(f"{directory}: cannot write into {parent} ({error.strerror})") from None
     try:
         yield staging
+        if directory.exists():
+            _check_replaceable(directory, " (it changed while the run ran; the run is not kept)")
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -139,7 +176,13 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
     if directory.exists():
         os.replace(directory, replaced)
     os.replace(staging, directory)
-    shutil.rmtree(replaced, ignore_errors=True)
+    remove_owned(replaced, RUN_FOLDER)
+
+
+def _check_replaceable(directory: Path, why: str = "") -> None:
+    reason = refusal(directory, RUN_FOLDER)
+    if reason:
+        raise RunFileError(reason + why)
 
 
 def write_run_files(result: EpisodeResult, folder: Path) -> None:

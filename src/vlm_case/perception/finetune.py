@@ -40,6 +40,7 @@ from vlm_case.perception.finetune_folder import (
     RUN_FILE,
     append_history,
     load_last,
+    plan_out,
     prepare_out,
     replace_folder,
     save_last,
@@ -243,8 +244,10 @@ def finetune(
 ) -> FinetuneReport:
     """Fine-tune a LoRA adapter on ``data``'s train split, selected on its val split.
 
-    1. Read the splits and prepare (or resume) the output folder.
-    2. Load the processor and the base model with a fresh (or the resumed) adapter.
+    1. Read the splits and decide what to do with the output folder (nothing is touched
+       yet: a folder this tool did not write is refused).
+    2. Load the processor and the base model with a fresh adapter, then prepare (or resume
+       from) the output folder, so a bad model leaves the folder as it was.
     3. Step the optimizer; validate and checkpoint every ``eval_every`` steps and at the end.
     4. Write the run's summary.
 
@@ -262,10 +265,11 @@ def finetune(
     if not train_frames or not val_frames:
         raise InvalidInputError(f"{data}: the train and val splits must hold frames")
     identity = _identity(model_id, data, settings)
-    resume = prepare_out(out, identity, overwrite)
-    # 2. The model with its adapter, and the optimizer.
+    plan = plan_out(out, identity, overwrite)  # refuses a foreign folder; touches nothing
+    # 2. The model with its adapter (loaded before the folder is touched), and the optimizer.
     processor = load_processor(model_id, settings.max_pixels)
     model = _adapted_model(model_id, settings, torch)
+    resume = prepare_out(out, identity, plan)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=settings.learning_rate, weight_decay=0.0)
     state = _Training()

@@ -9,44 +9,95 @@ checkpoint are dropped on resume.
 
 from __future__ import annotations
 
+import enum
 import json
 import shutil
 from pathlib import Path
 from typing import Any
 
+from vlm_case.folders import Ownership, refusal, remove_owned
 from vlm_case.validation import InvalidInputError
 
 RUN_FILE = "finetune.json"
 FORMAT = "vlm-case-finetune"
 
 
-def prepare_out(out: Path, identity: dict[str, Any], overwrite: bool) -> bool:
-    """Make ``out`` ready; True if a run there is to be resumed."""
-    run_file = out / RUN_FILE
-    if out.exists() and overwrite:
-        if any(out.iterdir()) and not run_file.is_file():
-            raise InvalidInputError(f"{out}: not a fine-tuning folder; refusing to delete it")
-        shutil.rmtree(out)
-    if out.exists() and any(out.iterdir()):
-        try:
-            stored = json.loads(run_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            raise InvalidInputError(
-                f"{out}: not empty and not a fine-tuning folder; choose another --out"
-            ) from None
-        if stored.get("identity") != identity:
-            changed = sorted(
-                key
-                for key in set(identity) | set(stored.get("identity", {}))
-                if stored.get("identity", {}).get(key) != identity.get(key)
-            )
-            raise InvalidInputError(
-                f"{out} holds a fine-tuning run with other settings ({', '.join(changed)}); "
-                "use --overwrite to start again or another --out"
-            )
+def _is_run_marker(data: bytes, directory: Path) -> bool:
+    """Whether ``finetune.json`` is one this tool wrote: a JSON object naming the run."""
+    del directory
+    try:
+        value = json.loads(data)
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return isinstance(value, dict) and isinstance(value.get("identity"), dict)
+
+
+FINETUNE_FOLDER = Ownership(
+    what="a vlm-case fine-tuning folder",
+    marker=RUN_FILE,
+    is_marker=_is_run_marker,
+    files=frozenset({RUN_FILE, f".{RUN_FILE}.partial", "history.jsonl"}),
+    folders=frozenset(
+        name for kept in ("best", "last") for name in (kept, f".{kept}.partial", f".{kept}.old")
+    ),
+)
+"""A fine-tuning folder: its ``finetune.json``, history and checkpoints, nothing else."""
+
+
+class OutPlan(enum.Enum):
+    """What a fine-tuning run does with its output folder."""
+
+    NEW = "new"  # absent or empty: start there
+    CONTINUE = "continue"  # the same run's folder: resume from its last checkpoint, if any
+    RESTART = "restart"  # --overwrite of a fine-tuning folder: its files go, start afresh
+
+
+def plan_out(out: Path, identity: dict[str, Any], overwrite: bool) -> OutPlan:
+    """What the run will do with ``out``, decided before anything is loaded or written.
+
+    Raises:
+        InvalidInputError: ``out`` is a file, holds what this tool did not write, or holds
+            another run and ``overwrite`` is off.
+    """
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"{out}: exists and is not a folder")
+    if not out.exists() or not any(out.iterdir()):
+        return OutPlan.NEW
+    reason = refusal(out, FINETUNE_FOLDER)
+    if reason:
+        raise InvalidInputError(reason)
+    if overwrite:
+        return OutPlan.RESTART
+    stored = json.loads((out / RUN_FILE).read_bytes())
+    if stored.get("identity") != identity:
+        changed = sorted(
+            key
+            for key in set(identity) | set(stored["identity"])
+            if stored["identity"].get(key) != identity.get(key)
+        )
+        raise InvalidInputError(
+            f"{out} holds a fine-tuning run with other settings ({', '.join(changed)}); "
+            "use --overwrite to start again or another --out"
+        )
+    return OutPlan.CONTINUE
+
+
+def prepare_out(out: Path, identity: dict[str, Any], plan: OutPlan) -> bool:
+    """Make ``out`` ready as :func:`plan_out` decided; True if a run there is to be resumed.
+    A restart deletes only what fine-tuning wrote there, checked again first.
+
+    Raises:
+        InvalidInputError: the folder changed since it was planned for.
+    """
+    if plan is OutPlan.CONTINUE:
         return (out / "last" / "trainer.pt").is_file()
+    if plan is OutPlan.RESTART:
+        reason = refusal(out, FINETUNE_FOLDER)
+        if reason or not remove_owned(out, FINETUNE_FOLDER):
+            appeared = f"{out}: something else appeared in it; it is left as it is"
+            raise InvalidInputError(reason or appeared)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(run_file, {"identity": identity, "status": "running"})
+    write_json(out / RUN_FILE, {"identity": identity, "status": "running"})
     return False
 
 
