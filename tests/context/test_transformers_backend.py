@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -205,6 +206,51 @@ def test_a_model_that_is_not_qwen3_vl_is_refused(tmp_path: Path) -> None:
         load_model(str(tmp_path), device="cpu")
     with pytest.raises(BackendError, match="cannot load"):
         load_model(str(tmp_path / "nowhere"), device="cpu", local_files_only=True)
+
+
+def _asks_for_its_own_code(source: Path, target: Path, file: str) -> Path:
+    """A copy of a checkpoint whose ``file`` names a module of its own (which, imported,
+    would leave a trace)."""
+    shutil.copytree(source, target)
+    trace = target / "ran.txt"
+    (target / "evil.py").write_text(
+        f"open({str(trace)!r}, 'w').write('ran')\nclass Evil: pass\n", encoding="utf-8"
+    )
+    path = target / file
+    config = json.loads(path.read_text()) if path.is_file() else {}
+    config["auto_map"] = {"AutoConfig": "evil.Evil", "AutoTokenizer": ["evil.Evil", None]}
+    path.write_text(json.dumps(config))
+    return trace
+
+
+@pytest.mark.parametrize("file", ["config.json", "tokenizer_config.json"])
+def test_a_checkpoint_that_asks_to_run_its_own_code_is_refused(
+    tiny_vlm: Path, tmp_path: Path, file: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vlm_case.cli.main import main
+    from vlm_case.context.backends.vlm_model import load_model, load_processor
+
+    folder = tmp_path / "checkpoint"
+    trace = _asks_for_its_own_code(tiny_vlm, folder, file)
+    with pytest.raises(BackendError, match="never runs code"):
+        load_processor(str(folder), 320 * 192)
+    with pytest.raises(BackendError, match="never runs code"):
+        load_model(str(folder), device="cpu")
+    data = tmp_path / "data"
+    data.mkdir()
+    argv = ["context", "eval", "--data", str(data), "--context", "transformers"]
+    code = main(["--config", str(_config_file(tmp_path, folder)), *argv])
+    err = capsys.readouterr().err
+    assert code in (1, 2)
+    assert "never runs code" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not trace.exists()
+
+
+def _config_file(tmp_path: Path, model: Path) -> Path:
+    path = tmp_path / "config.yaml"
+    path.write_text(f"context:\n  transformers:\n    model: {json.dumps(str(model))}\n")
+    return path
 
 
 @pytest.mark.parametrize(

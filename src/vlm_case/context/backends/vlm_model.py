@@ -18,6 +18,7 @@ Everything here imports torch lazily; it is used by the ``transformers`` backend
 from __future__ import annotations
 
 import functools
+import json
 import math
 import threading
 from dataclasses import dataclass
@@ -156,15 +157,64 @@ class VlmProcessor:
         return list(self.tokenizer(text, add_special_tokens=False)["input_ids"])
 
 
+CODE_CONFIG_FILES = (
+    "config.json",
+    "tokenizer_config.json",
+    "preprocessor_config.json",
+    "processor_config.json",
+    "video_preprocessor_config.json",
+    "adapter_config.json",
+)
+"""The files of a checkpoint or adapter folder whose ``auto_map`` would name code to run."""
+CONFIG_MAX_BYTES = 4 << 20
+"""A configuration file larger than this is not read (a checkpoint's are a few kB)."""
+
+
+def refuse_remote_code(location: str | Path) -> None:
+    """Refuse a local checkpoint or adapter folder that asks to run code of its own.
+
+    A configuration with an ``auto_map`` names Python (in the folder or elsewhere) that
+    ``transformers`` would import if allowed; vlm-case never allows it (every
+    ``from_pretrained`` is called with ``trust_remote_code=False``, so no prompt offers it
+    either), and says so here in one line instead. A hub id is left to that flag.
+
+    Raises:
+        BackendError: the folder asks for code of its own, or a configuration file in it
+            cannot be read as JSON.
+    """
+    folder = Path(location)
+    if not folder.is_dir():
+        return
+    for name in CODE_CONFIG_FILES:
+        path = folder / name
+        if not path.is_file():
+            continue
+        if path.stat().st_size > CONFIG_MAX_BYTES:
+            raise BackendError(f"{path}: larger than {CONFIG_MAX_BYTES >> 20} MiB, not a config")
+        try:
+            value = json.loads(path.read_bytes())
+        except (UnicodeDecodeError, ValueError, RecursionError) as error:
+            raise BackendError(f"{path}: not a JSON configuration ({error})") from None
+        if isinstance(value, dict) and "auto_map" in value:
+            raise BackendError(
+                f"{path}: asks to run code of its own (auto_map); vlm-case never runs code "
+                "from a model folder"
+            )
+
+
 def load_processor(model: str, max_pixels: int, local_files_only: bool = False) -> VlmProcessor:
-    """The tokenizer and image processor of a checkpoint (folder or hub id)."""
+    """The tokenizer and image processor of a checkpoint (folder or hub id); never code of
+    the checkpoint's own (:func:`refuse_remote_code`)."""
     _torch()  # names the extra if transformers is missing
     from transformers import AutoImageProcessor, AutoTokenizer
 
+    refuse_remote_code(model)
     try:
-        tokenizer = AutoTokenizer.from_pretrained(model, local_files_only=local_files_only)
+        tokenizer = AutoTokenizer.from_pretrained(
+            model, local_files_only=local_files_only, trust_remote_code=False
+        )
         image_processor = AutoImageProcessor.from_pretrained(
-            model, local_files_only=local_files_only
+            model, local_files_only=local_files_only, trust_remote_code=False
         )
     except (OSError, ValueError) as error:
         raise BackendError(
@@ -205,10 +255,15 @@ def load_model(
     _torch()  # names the extra if transformers is missing
     from transformers import AutoConfig, AutoModelForImageTextToText
 
+    refuse_remote_code(model)
     adapter_path = check_adapter(adapter) if adapter is not None else None
+    if adapter_path is not None:
+        refuse_remote_code(adapter_path)
     where = resolve_device(device)
     try:
-        config = AutoConfig.from_pretrained(model, local_files_only=local_files_only)
+        config = AutoConfig.from_pretrained(
+            model, local_files_only=local_files_only, trust_remote_code=False
+        )
     except (OSError, ValueError) as error:
         raise BackendError(f"cannot load the configuration of {model!r}: {error}") from None
     if config.model_type not in SUPPORTED_MODEL_TYPES:
@@ -221,7 +276,11 @@ def load_model(
         options = {"quantization_config": quantization, "device_map": {"": where}}
     try:
         network = AutoModelForImageTextToText.from_pretrained(
-            model, dtype=resolve_dtype(dtype, where), local_files_only=local_files_only, **options
+            model,
+            dtype=resolve_dtype(dtype, where),
+            local_files_only=local_files_only,
+            trust_remote_code=False,
+            **options,
         )
     except (OSError, ValueError, ImportError) as error:
         raise BackendError(f"cannot load the weights of {model!r}: {error}") from None
