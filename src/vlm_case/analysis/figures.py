@@ -78,7 +78,8 @@ def _top_speed(records: list[dict[str, Any]], condition: str, town: str) -> floa
 
 def _progress_pct(record: dict[str, Any], s_m: np.ndarray) -> np.ndarray:
     start, end = float(record["route_start_s_m"]), float(record["route_end_s_m"])
-    return 100.0 * (s_m - start) / (end - start)
+    progress: np.ndarray = 100.0 * (s_m - start) / (end - start)
+    return progress
 
 
 def figure5_outcomes(records: list[dict[str, Any]], directory: Path) -> list[Path]:

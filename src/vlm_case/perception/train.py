@@ -178,7 +178,10 @@ def _train_epoch(
         flip = torch.from_numpy(rng.random(len(index)) < 0.5)
         batch[flip] = batch[flip].flip(3)
         outputs = step.model(batch)
-        loss = sum(step.loss_function(outputs[name], y_train[name][index]) for name in LABELS)
+        first, *rest = LABELS  # summed in order, as sum() would, without its int start
+        loss = step.loss_function(outputs[first], y_train[first][index])
+        for name in rest:
+            loss = loss + step.loss_function(outputs[name], y_train[name][index])
         step.optimiser.zero_grad()
         loss.backward()
         step.optimiser.step()

@@ -55,7 +55,8 @@ class LanePose:
 
 def _wrap(angle: FloatArray | float) -> FloatArray | float:
     """Wrap an angle to (-pi, pi]."""
-    return -((-np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi)
+    wrapped: FloatArray | float = -((-np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi)
+    return wrapped
 
 
 def _arc_offset(

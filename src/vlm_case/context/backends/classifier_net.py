@@ -170,7 +170,9 @@ def forward(weights: ClassifierWeights, image: NDArray[np.uint8]) -> dict[str, F
     """Logits per field for one input-size frame (H x W x 3, uint8)."""
     a = weights.arrays
     x = image.astype(np.float32).transpose(2, 0, 1) / 255.0
-    x = (x - a["input.mean"][:, None, None]) / a["input.std"][:, None, None]
+    x = ((x - a["input.mean"][:, None, None]) / a["input.std"][:, None, None]).astype(
+        np.float32, copy=False
+    )
     for i in range(len(CHANNELS) - 1):
         x = _conv_stride2(x, a[f"conv{i}.weight"], a[f"conv{i}.bias"])
     features = _grid_pool(x).reshape(-1)
