@@ -206,5 +206,9 @@ class ContextRunner:
         return events
 
     def close(self) -> None:
-        """Stop the worker (an answer still in flight is abandoned)."""
+        """Stop the worker (an answer still in flight is abandoned) and close the backend, if
+        it holds something to close (a server backend ends its call in flight)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+        close_backend = getattr(self.backend, "close", None)
+        if callable(close_backend):
+            close_backend()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import enum
 
+from vlm_case.context.backends.http_json import Endpoint
 from vlm_case.validation import ConfigError, count, flag, non_negative, positive, settings, within
 
 
@@ -78,7 +79,8 @@ class OpenAIServerConfig:
     """The ``openai`` backend: a VLM behind an OpenAI-compatible chat-completions server.
 
     Attributes:
-        base_url: the server's API root (vLLM's default ``http://127.0.0.1:8000/v1``).
+        base_url: the server's API root (vLLM's default ``http://127.0.0.1:8000/v1``),
+            without credentials, query or fragment.
         model: the served model's name (a vLLM LoRA module's name selects the adapter).
         api_key_env: the environment variable holding the API key (the key itself is never
             in the configuration; without it "EMPTY" is sent, which vLLM accepts).
@@ -103,8 +105,12 @@ class OpenAIServerConfig:
     latency_s: float = non_negative(1.24)
 
     def __post_init__(self) -> None:
-        if not self.base_url.startswith(("http://", "https://")):
-            raise ConfigError(f"base_url: expected http(s)://..., got {self.base_url!r}")
+        if not isinstance(self.base_url, str):
+            raise ConfigError("base_url: expected a URL string")
+        try:
+            Endpoint.of(self.base_url)
+        except ValueError as bad:  # the message never repeats the URL: it may hold a key
+            raise ConfigError(f"base_url: {bad}") from None
         if not self.model:
             raise ConfigError("model: must not be empty")
         if not self.api_key_env.replace("_", "").isalnum():

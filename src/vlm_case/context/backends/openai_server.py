@@ -8,10 +8,14 @@ do; Ollama's ``format``), and whatever comes back is still parsed by our strict 
 answer that is prose, partial JSON or an unknown label is rejected, never used.
 
 The API key comes from the environment variable ``config.api_key_env`` only: it is never in
-the configuration, so never in a run's ``config.yaml`` or log. Requests time out after
-``timeout_s`` and are retried ``max_retries`` times with exponential backoff on timeouts,
-connection errors, rate limits and 5xx; an answer that fails to parse is not retried (the
-next frame comes in 2 s) but reported with the raw text.
+the configuration, so never in a run's ``config.yaml``, and a ``base_url`` holding
+credentials, a query or a fragment is refused. Whatever the server sends back is redacted of
+the key before it is kept (a hostile or careless server may echo it in an answer or an
+error), so the key is in no log either. Each try is bounded by :mod:`.http_json` (the whole
+call within ``timeout_s``, at most 1 MiB read, redirects not followed) and retried
+``max_retries`` times with exponential backoff on timeouts, lost connections, 429 and 5xx; an
+answer that fails to parse is not retried (the next frame comes in 2 s) but reported with the
+raw text.
 """
 
 from __future__ import annotations
@@ -19,14 +23,13 @@ from __future__ import annotations
 import base64
 import io
 import os
-import time
+import threading
 from typing import Any
 
 import numpy as np
 
 from vlm_case.context.backends.base import (
     BackendAnswer,
-    BackendError,
     ContextRequest,
     FrameReading,
     Image,
@@ -34,6 +37,7 @@ from vlm_case.context.backends.base import (
     reading_of_text,
 )
 from vlm_case.context.backends.config import OpenAIServerConfig, StructuredOutput
+from vlm_case.context.backends.http_json import Endpoint, HttpError, post_json
 from vlm_case.context.labels import FIELD_TYPES
 from vlm_case.context.prompt import CONTEXT_PROMPT
 
@@ -60,32 +64,37 @@ def jpeg_data_url(image: np.ndarray, quality: int = 90) -> str:
     return "data:image/jpeg;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
+REDACTED = "[redacted]"
+"""What stands in a kept text where the API key was."""
+
+
+def redact(text: str, secrets: tuple[str, ...]) -> str:
+    """``text`` with every occurrence of each non-empty secret replaced by :data:`REDACTED`."""
+    for secret in secrets:
+        if secret:
+            text = text.replace(secret, REDACTED)
+    return text
+
+
 class OpenAIServerBackend:
     """Reads the context with a VLM served over the OpenAI chat-completions protocol.
 
     Args:
         config: server, model, timeouts, retries, structured output and image size.
-        client: an ``openai.OpenAI`` client (built from ``config`` when None).
     """
 
     name = "openai"
 
-    def __init__(self, config: OpenAIServerConfig, client: Any = None) -> None:
+    def __init__(self, config: OpenAIServerConfig) -> None:
         self.config = config
-        if client is None:
-            try:
-                import openai
-            except ImportError:
-                raise BackendError(
-                    "the openai backend needs the OpenAI client: pip install 'vlm-case[openai]'"
-                ) from None
-            client = openai.OpenAI(
-                base_url=config.base_url,
-                api_key=os.environ.get(config.api_key_env) or "EMPTY",
-                timeout=config.timeout_s,
-                max_retries=0,  # retried here, with our backoff and our errors
-            )
-        self._client = client
+        self._endpoint = Endpoint.of(config.base_url)
+        self._key = os.environ.get(config.api_key_env, "")
+        self._headers = {"Authorization": f"Bearer {self._key or 'EMPTY'}"}
+        self._closed = threading.Event()
+
+    def close(self) -> None:
+        """End the call in flight, if any, and refuse further ones (the run is over)."""
+        self._closed.set()
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -121,7 +130,7 @@ class OpenAIServerBackend:
                 "json_schema": {"name": "scene_context", "schema": schema, "strict": True},
             }
         elif self.config.structured_output is StructuredOutput.OLLAMA_FORMAT:
-            body["extra_body"] = {"format": schema}
+            body["format"] = schema
         return body
 
     def infer(self, request: ContextRequest) -> BackendAnswer:
@@ -130,38 +139,53 @@ class OpenAIServerBackend:
 
     def _reading(self, image: Image) -> FrameReading:
         """The server's answer about a checked frame, parsed strictly (a server gives no
-        per-field probabilities through this protocol)."""
+        per-field probabilities through this protocol), with the key redacted from all of it."""
         text, failure = self._ask(self.request_body(image))
+        secrets = (self._key,)
         if text is None:
-            return FrameReading(None, {}, error=failure)
-        return reading_of_text(text)
+            return FrameReading(None, {}, error=redact(failure, secrets))
+        reading = reading_of_text(text)
+        return FrameReading(
+            reading.context,
+            reading.confidence,
+            redact(reading.raw, secrets),
+            redact(reading.error, secrets),
+        )
 
     def _ask(self, body: dict[str, Any]) -> tuple[str | None, str]:
         """The answer's text, or None and why, after the retries."""
-        import openai
-
-        retryable = (
-            openai.APITimeoutError,
-            openai.APIConnectionError,
-            openai.RateLimitError,
-            openai.InternalServerError,
-        )
         error = ""
         for attempt in range(self.config.max_retries + 1):
-            if attempt:
-                time.sleep(self.config.retry_backoff_s * 2 ** (attempt - 1))
+            if attempt and self._closed.wait(self.config.retry_backoff_s * 2 ** (attempt - 1)):
+                break
+            if self._closed.is_set():
+                break
             try:
-                response = self._client.chat.completions.create(**body)
-            except retryable as failure:
-                error = f"{type(failure).__name__}: {failure}"
-                continue
-            except openai.APIError as failure:  # 4xx and the like: asking again won't help
-                return None, f"{type(failure).__name__}: {failure}"
-            try:
-                content = response.choices[0].message.content
-            except (AttributeError, IndexError, TypeError):
-                return None, "the server's response holds no message"
-            if not isinstance(content, str):
-                return None, "the server's message has no text"
-            return content, ""
+                response = post_json(
+                    self._endpoint,
+                    "/chat/completions",
+                    body,
+                    self._headers,
+                    self.config.timeout_s,
+                    abort=self._closed,
+                )
+            except HttpError as failure:
+                error = str(failure)
+                if failure.retryable:
+                    continue
+                return None, error  # a 4xx, a redirect, a bad body: asking again won't help
+            return _message_text(response)
+        if self._closed.is_set():
+            return None, "the backend was closed (the run ended)"
         return None, f"no answer after {self.config.max_retries + 1} tries ({error})"
+
+
+def _message_text(response: Any) -> tuple[str | None, str]:
+    """The first choice's message text of a chat completion, or None and why."""
+    try:
+        content = response["choices"][0]["message"]["content"]
+    except (KeyError, IndexError, TypeError):
+        return None, "the server's response holds no message"
+    if not isinstance(content, str):
+        return None, "the server's message has no text"
+    return content, ""
