@@ -229,3 +229,38 @@ def test_a_run_that_raises_is_reported_not_stored(
     ]
     with ResultStore(tmp_path / "store", read_only=True) as store:
         assert len(store) == 0
+
+
+def test_a_resume_runs_again_what_lost_its_log(
+    tmp_path: Path, scenario_file: Path, oracle_config: VlmCaseConfig
+) -> None:
+    """A store whose log files were deleted or replaced is not trusted on resume: those runs
+    are run again and their records replaced; the intact ones are skipped."""
+    plan = plan_user_scenarios(
+        load_scenarios(scenario_file), ("pure-pursuit",), (0,), oracle_config
+    )
+    store_path = tmp_path / "store"
+    first = run_sweep(plan, store_path, workers=1, progress=False)
+    assert (first.executed, first.repaired) == (2, 0)
+    logs = store_path / LOGS_DIR
+    deleted, replaced = sorted(spec.key for spec in plan)
+    original = {key: (logs / f"{key}.parquet").read_bytes() for key in (deleted, replaced)}
+    (logs / f"{deleted}.parquet").unlink()
+    (logs / f"{replaced}.parquet").write_bytes(original[deleted])  # another run's log
+    with ResultStore(store_path, read_only=True) as store:
+        assert store.lost_keys() == {deleted, replaced}
+    again = run_sweep(plan, store_path, workers=1, progress=False)
+    assert (again.planned, again.skipped, again.executed, again.repaired) == (2, 0, 2, 2)
+    with ResultStore(store_path, read_only=True) as store:
+        assert len(store) == 2
+        assert store.lost_keys() == set()
+        for key in (deleted, replaced):
+            assert store.log(key)["s_m"].size > 0
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    for key in (deleted, replaced):  # the same run again: the same trajectory (wall times differ)
+        now = pq.read_table(logs / f"{key}.parquet")["s_m"]
+        assert now.equals(pq.read_table(pa.BufferReader(original[key]))["s_m"])
+    last = run_sweep(plan, store_path, workers=1, progress=False)
+    assert (last.skipped, last.executed, last.repaired) == (2, 0, 0)

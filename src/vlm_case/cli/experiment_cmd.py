@@ -119,6 +119,12 @@ def sweep_text(summary: object, runs: int) -> str:
         f"{summary.wall_s:.1f} s wall, {summary.run_wall_s:.1f} s of run time",
         f"  store: {summary.store}",
     ]
+    if summary.repaired:
+        lines.insert(
+            1,
+            f"  {summary.repaired} of the runs now were stored before but their log was lost "
+            "(missing, or not the one recorded): run again, their records replaced",
+        )
     for failure in summary.errors[:5]:
         lines.append(f"  error in run {failure.key}: {failure.error}")
     return "\n".join(lines)
@@ -154,6 +160,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
         "planned": summary.planned,
         "skipped": summary.skipped,
         "executed": summary.executed,
+        "repaired": summary.repaired,
         "unsuccessful": summary.unsuccessful,
         "errors": [{"key": e.key, "error": e.error} for e in summary.errors],
         "wall_s": summary.wall_s,

@@ -13,7 +13,9 @@ What it guarantees:
   also holds the log's SHA-256. A process killed at any moment leaves at most an orphan log
   file without a row (ignored, and replaced when the run is redone), never a row without its
   log or a half-written one.
-- **No duplicates.** The key is the primary key; a run already stored is skipped.
+- **No duplicates.** The key is the primary key; a run already stored is skipped, once its
+  log is checked: a run whose log is missing or not the one recorded is run again and its
+  record replaced (:meth:`ResultStore.lost_keys`).
 - **No misreading.** The store records its schema version. A store of an older version with
   a migration (:data:`MIGRATIONS`) is migrated when opened for writing, one transaction per
   step; any other version is refused with a message saying so. A log whose digest or run id
@@ -212,9 +214,33 @@ class ResultStore:
     def __len__(self) -> int:
         return int(self._db.execute("SELECT count(*) FROM runs").fetchone()[0])
 
-    def add(self, record: RunRecord) -> bool:
-        """Store a finished run (its log first, then its row); False if it was stored already."""
-        if self._db.execute("SELECT 1 FROM runs WHERE key = ?", [record.key]).fetchone():
+    def lost_keys(self, keys: set[str] | None = None) -> set[str]:
+        """The stored runs (of ``keys``, or all) whose log file is missing, unreadable or not
+        the one recorded: what a resume must run again rather than trust."""
+        rows = self._db.execute("SELECT key, log_sha256 FROM runs").fetchall()
+        lost = set()
+        for key, digest in rows:
+            if keys is not None and key not in keys:
+                continue
+            try:
+                data = (self._logs / f"{key}.parquet").read_bytes()
+            except OSError:
+                lost.add(key)
+                continue
+            if hashlib.sha256(data).hexdigest() != digest:
+                lost.add(key)
+        return lost
+
+    def add(self, record: RunRecord, *, replace: bool = False) -> bool:
+        """Store a finished run (its log first, then its row); False if it was stored already.
+
+        Args:
+            record: the run.
+            replace: replace a stored record of the same key (one whose log was lost), the
+                old row deleted and the new one inserted in one transaction.
+        """
+        exists = self._db.execute("SELECT 1 FROM runs WHERE key = ?", [record.key]).fetchone()
+        if exists and not replace:
             return False
         digest = hashlib.sha256(record.log_parquet).hexdigest()
         _write_atomically(self._logs / f"{record.key}.parquet", record.log_parquet)
@@ -241,9 +267,18 @@ class ResultStore:
             int(s["results_version"]),
         ]
         placeholders = ", ".join("?" for _ in _NAMES)
-        self._db.execute(
-            f"INSERT OR IGNORE INTO runs ({', '.join(_NAMES)}) VALUES ({placeholders})", row
-        )
+        insert = f"INSERT OR IGNORE INTO runs ({', '.join(_NAMES)}) VALUES ({placeholders})"
+        if not exists:
+            self._db.execute(insert, row)
+            return True
+        self._db.execute("BEGIN TRANSACTION")
+        try:
+            self._db.execute("DELETE FROM runs WHERE key = ?", [record.key])
+            self._db.execute(insert, row)
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        self._db.execute("COMMIT")
         return True
 
     def add_sweep(self, sweep: dict[str, Any]) -> None:

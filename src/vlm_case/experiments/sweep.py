@@ -1,6 +1,7 @@
 """A sweep: the planned runs that a store does not hold yet, executed and stored as each finishes.
 
-Rerunning the same sweep skips every run already stored and completes the rest; a sweep
+Rerunning the same sweep skips every run already stored whose log is intact, runs again
+those whose log was lost (missing, or not the one recorded) and completes the rest; a sweep
 killed mid-way loses at most the runs in flight (see :mod:`vlm_case.experiments.store`). A
 finished sweep is recorded in the store's history.
 A run that raises is reported and not stored, so the next sweep tries it again.
@@ -29,7 +30,8 @@ class SweepSummary:
     Attributes:
         store: the store folder.
         planned: distinct runs planned.
-        skipped: of those, already stored before this sweep.
+        skipped: of those, already stored before this sweep, their logs checked.
+        repaired: of those run now, the ones stored before whose log was lost (run again).
         executed: runs this sweep finished and stored.
         unsuccessful: of those, runs whose outcome is not ``success``.
         errors: runs that raised (not stored).
@@ -43,6 +45,7 @@ class SweepSummary:
     executed: int
     unsuccessful: int
     errors: list[RunFailure] = field(default_factory=list)
+    repaired: int = 0
     wall_s: float = 0.0
     run_wall_s: float = 0.0
 
@@ -122,7 +125,8 @@ def run_sweep(
     planned = distinct(runs)
     with ResultStore(store_path) as store:
         stored = store.keys()
-        todo = [spec for spec in planned if spec.key not in stored]
+        lost = store.lost_keys({spec.key for spec in planned} & stored)
+        todo = [spec for spec in planned if spec.key not in stored or spec.key in lost]
         show = sys.stderr.isatty() if progress is None else progress
         bar = _Progress(len(todo), show)
         executed = unsuccessful = 0
@@ -133,7 +137,7 @@ def run_sweep(
                 if isinstance(result, RunFailure):
                     errors.append(result)
                 else:
-                    store.add(result)
+                    store.add(result, replace=result.key in lost)
                     executed += 1
                     unsuccessful += result.summary["outcome"] != "success"
                     run_wall += result.timings["wall_s"]
@@ -164,6 +168,7 @@ def run_sweep(
         executed=executed,
         unsuccessful=unsuccessful,
         errors=errors,
+        repaired=len(lost),
         wall_s=wall,
         run_wall_s=run_wall,
     )
