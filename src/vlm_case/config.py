@@ -32,7 +32,8 @@ from vlm_case.control.vlm_mpc.config import VlmMpcConfig
 from vlm_case.envelope.config import EnvelopeConfig
 from vlm_case.loop.config import LoopConfig
 from vlm_case.sim.config import RoadConfig
-from vlm_case.validation import ConfigError, from_mapping, load_yaml_mapping, settings, to_plain
+from vlm_case.user_files import load_yaml_mapping, shown_path
+from vlm_case.validation import ConfigError, from_mapping, settings, to_plain
 from vlm_case.vehicle.config import VehicleConfig
 
 VehicleValue = Callable[[VehicleConfig], float]
@@ -193,7 +194,11 @@ def load_config(path: Path | None = None) -> VlmCaseConfig:
     """
     if path is None:
         return VlmCaseConfig()
-    return from_mapping(VlmCaseConfig, load_yaml_mapping(path))
+    data = load_yaml_mapping(path)
+    try:
+        return from_mapping(VlmCaseConfig, data)
+    except ConfigError as error:
+        raise ConfigError(f"{shown_path(path)}: {error}") from None
 
 
 def dump_config(config: VlmCaseConfig) -> str:

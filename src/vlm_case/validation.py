@@ -15,13 +15,11 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import reprlib
 import types
 import typing
 from collections.abc import Callable, Mapping
-from pathlib import Path
 from typing import Any, TypeVar, dataclass_transform
-
-import yaml
 
 T = TypeVar("T")
 
@@ -38,13 +36,27 @@ class UnavailableError(RuntimeError):
     """A facility the request needs is missing on this machine (e.g. an OpenGL context)."""
 
 
+_BRIEF = reprlib.Repr()
+_BRIEF.maxlevel, _BRIEF.maxlist, _BRIEF.maxtuple, _BRIEF.maxdict = 2, 4, 4, 4
+_BRIEF.maxstring, _BRIEF.maxlong, _BRIEF.maxother = 60, 40, 60
+
+
+def brief(value: Any) -> str:
+    """A short ``repr`` of a value for a message: bounded whatever the value (a long string,
+    a huge integer, a deeply nested or shared structure)."""
+    return _BRIEF.repr(value)
+
+
 def require_finite(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise :class:`ConfigError` if it is not a finite number."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
-    number = float(value)
+        raise ConfigError(f"{name}: expected a number, got {type(value).__name__} {brief(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ConfigError(f"{name}: {brief(value)} is too large for a number") from None
     if not math.isfinite(number):
-        raise ConfigError(f"{name}: must be finite, got {value!r}")
+        raise ConfigError(f"{name}: must be finite, got {brief(value)}")
     return number
 
 
@@ -52,7 +64,7 @@ def require_positive(name: str, value: float) -> float:
     """Return ``value`` if it is a finite number > 0."""
     number = require_finite(name, value)
     if number <= 0.0:
-        raise ConfigError(f"{name}: must be > 0, got {value!r}")
+        raise ConfigError(f"{name}: must be > 0, got {brief(value)}")
     return number
 
 
@@ -60,7 +72,7 @@ def require_negative(name: str, value: float) -> float:
     """Return ``value`` if it is a finite number < 0."""
     number = require_finite(name, value)
     if number >= 0.0:
-        raise ConfigError(f"{name}: must be < 0, got {value!r}")
+        raise ConfigError(f"{name}: must be < 0, got {brief(value)}")
     return number
 
 
@@ -68,7 +80,7 @@ def require_non_negative(name: str, value: float) -> float:
     """Return ``value`` if it is a finite number >= 0."""
     number = require_finite(name, value)
     if number < 0.0:
-        raise ConfigError(f"{name}: must be >= 0, got {value!r}")
+        raise ConfigError(f"{name}: must be >= 0, got {brief(value)}")
     return number
 
 
@@ -88,7 +100,7 @@ def require_in_range(
     if not (above and below):
         left = "[" if low_inclusive else "("
         right = "]" if high_inclusive else ")"
-        raise ConfigError(f"{name}: must be in {left}{low}, {high}{right}, got {value!r}")
+        raise ConfigError(f"{name}: must be in {left}{low}, {high}{right}, got {brief(value)}")
     return number
 
 
@@ -142,7 +154,7 @@ def within(
 def require_flag(name: str, value: Any) -> bool:
     """Return ``value`` if it is a bool (YAML's true or false)."""
     if not isinstance(value, bool):
-        raise ConfigError(f"{name}: expected true or false, got {value!r}")
+        raise ConfigError(f"{name}: expected true or false, got {brief(value)}")
     return value
 
 
@@ -159,7 +171,7 @@ def count(default: int, low: int, high: int | None = None) -> Any:
         integer = isinstance(value, int) and not isinstance(value, bool)
         if not integer or value < low or (high is not None and value > high):
             span = f">= {low}" if high is None else f"in {low}..{high}"
-            raise ConfigError(f"{name}: expected an integer {span}, got {value!r}")
+            raise ConfigError(f"{name}: expected an integer {span}, got {brief(value)}")
         return int(value)
 
     return _checked(default, check)
@@ -242,20 +254,20 @@ def _convert(annotation: Any, value: Any, path: str) -> Any:
             return annotation(value)
         except ValueError:
             allowed = ", ".join(str(member.value) for member in annotation)
-            raise ConfigError(f"{path}: {value!r} is not one of {allowed}") from None
+            raise ConfigError(f"{path}: {brief(value)} is not one of {allowed}") from None
     if annotation is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+            raise ConfigError(f"{path}: expected true or false, got {brief(value)}")
         return value
     if annotation is float:
         return require_finite(path, value)
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+            raise ConfigError(f"{path}: expected an integer, got {brief(value)}")
         return value
     if annotation is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{path}: expected a string, got {value!r}")
+            raise ConfigError(f"{path}: expected a string, got {brief(value)}")
         return value
     return value
 
@@ -263,7 +275,7 @@ def _convert(annotation: Any, value: Any, path: str) -> Any:
 def _convert_tuple(items: tuple[Any, ...], value: Any, path: str) -> tuple[Any, ...]:
     """A YAML list as ``tuple[X, ...]`` (any length) or ``tuple[A, B]`` (that many)."""
     if not isinstance(value, list | tuple):
-        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {value!r}")
+        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {brief(value)}")
     if len(items) == 2 and items[1] is Ellipsis:
         kinds = [items[0]] * len(value)
     else:
@@ -274,68 +286,6 @@ def _convert_tuple(items: tuple[Any, ...], value: Any, path: str) -> tuple[Any, 
         _convert(kind, item, f"{path}[{index}]")
         for index, (kind, item) in enumerate(zip(kinds, value, strict=True))
     )
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """YAML's safe loader, refusing a key given twice in one mapping (YAML itself forbids it,
-    but PyYAML keeps the last value silently)."""
-
-
-def _strict_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    loader.flatten_mapping(node)
-    seen: set[Any] = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if key in seen:
-            mark = key_node.start_mark
-            raise ConfigError(f"duplicate key {key!r} (line {mark.line + 1})")
-        seen.add(key)
-    return dict(loader.construct_mapping(node, deep=True))
-
-
-_StrictLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-    _strict_mapping,
-)
-
-
-def load_yaml_text(text: str, source: str) -> Any:
-    """Parse YAML strictly (safe types only, no duplicate keys); errors name ``source``."""
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
-    except ConfigError as error:
-        raise ConfigError(f"{source}: {error}") from None
-    except yaml.YAMLError as error:
-        raise ConfigError(f"{source}: not valid YAML ({error})") from None
-
-
-def read_text_file(path: Path, what: str, error: type[ValueError] = ConfigError) -> str:
-    """The UTF-8 text of a user's file, or ``error`` naming the file and what is wrong.
-
-    Args:
-        path: the file.
-        what: what the file should be, for the message (e.g. "route file").
-        error: the exception type to raise.
-    """
-    try:
-        return path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as problem:
-        raise error(
-            f"{path}: not a UTF-8 text file (byte {problem.start}); expected a {what}"
-        ) from None
-    except OSError as problem:
-        raise error(f"{path}: cannot read {what} ({problem.strerror})") from None
-
-
-def load_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping; empty files give an empty mapping."""
-    text = read_text_file(path, "configuration file")
-    data = load_yaml_text(text, str(path))
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping, got {type(data).__name__}")
-    return data
 
 
 def to_plain(value: Any) -> Any:

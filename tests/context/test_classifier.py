@@ -156,3 +156,77 @@ def test_numpy_gives_pytorchs_logits() -> None:
 
 def test_the_frame_size_it_asks_for_is_twice_its_input() -> None:
     assert (2 * INPUT_SIZE[0], 2 * INPUT_SIZE[1]) == FRAME_SIZE
+
+
+# Weights files built to exhaust memory or to be something other than weights.
+
+
+def _with_member(path: Path, name: str, write: object) -> None:
+    """Rewrite the archive with member ``name`` replaced (or added) by what ``write`` puts in
+    an open member stream; every other member copied as it is."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as source:
+        kept = {info.filename: source.read(info) for info in source.infolist()}
+    kept.pop(name, None)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as target:
+        for member, data in kept.items():
+            target.writestr(member, data)
+        with target.open(name, "w", force_zip64=True) as stream:
+            write(stream)  # type: ignore[operator]
+
+
+def _npy_header(stream: object, shape: tuple[int, ...], descr: str = "<f4") -> None:
+    header = {"descr": descr, "fortran_order": False, "shape": shape}
+    np.lib.format.write_array_header_2_0(stream, header)  # type: ignore[arg-type]
+
+
+def _huge_extra_member(stream: object) -> None:
+    zeros = bytes(1 << 20)
+    for _ in range(256):  # 256 MiB of zeros: under 1 MiB compressed
+        stream.write(zeros)  # type: ignore[attr-defined]
+
+
+def _declares_terabytes(stream: object) -> None:
+    _npy_header(stream, (1 << 40, 2))  # 8 TiB of float32 declared, nothing behind it
+
+
+def _strings(stream: object) -> None:
+    np.save(stream, np.full(expected_shapes()["conv0.weight"], "abcd"))  # type: ignore[arg-type]
+
+
+def _truncated(stream: object) -> None:
+    _npy_header(stream, expected_shapes()["hidden.weight"])
+    stream.write(bytes(100))  # type: ignore[attr-defined]
+
+
+def _deep_meta(stream: object) -> None:
+    np.save(stream, np.array("[" * 60_000))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("member", "write", "message"),
+    [
+        ("extra.npy", _huge_extra_member, "members the network has no use for: extra.npy"),
+        ("hidden.weight.npy", _declares_terabytes, r"hidden.weight has shape \(1099511627776, 2\)"),
+        ("conv0.weight.npy", _strings, "conv0.weight is of dtype <U4, expected float32"),
+        ("hidden.weight.npy", _truncated, "hidden.weight: truncated"),
+        ("meta.npy", _deep_meta, "meta is nested too deeply"),
+    ],
+    ids=["extra-256MiB", "declares-8TiB", "strings", "truncated", "deep-meta"],
+)
+def test_a_weights_bomb_is_refused_before_any_array_is_loaded(
+    weights_file: Path, member: str, write: object, message: str
+) -> None:
+    import tracemalloc
+
+    _with_member(weights_file, member, write)
+    assert weights_file.stat().st_size < 8 << 20
+    tracemalloc.start()
+    try:
+        with pytest.raises(BackendError, match=message):
+            ClassifierBackend.load(weights_file)
+        _, peak_bytes = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak_bytes < 32 << 20

@@ -247,6 +247,45 @@ def test_a_checkpoint_that_asks_to_run_its_own_code_is_refused(
     assert not trace.exists()
 
 
+class _Trap:
+    """Unpickled, it leaves a trace (the code a pickled weights file can carry)."""
+
+    def __init__(self, trace: Path) -> None:
+        self.trace = trace
+
+    def __reduce__(self) -> tuple[object, tuple[str, str]]:
+        return (open, (str(self.trace), "w"))
+
+
+def _pickled_weights(path: Path, trace: Path) -> None:
+    import pickle
+
+    path.write_bytes(pickle.dumps({"weight": _Trap(trace)}))
+
+
+def test_pickled_weights_are_refused_before_they_are_opened(tiny_vlm: Path, tmp_path: Path) -> None:
+    from vlm_case.context.backends.vlm_model import check_adapter, load_model
+
+    trace = tmp_path / "unpickled.txt"
+    folder = tmp_path / "checkpoint"
+    shutil.copytree(tiny_vlm, folder)
+    for weights in folder.glob("*.safetensors"):
+        weights.unlink()
+    _pickled_weights(folder / "pytorch_model.bin", trace)
+    with pytest.raises(BackendError, match=r"holds pickled weights only \(pytorch_model\.bin\)"):
+        load_model(str(folder), device="cpu")
+    adapter = tmp_path / "adapter"
+    adapter.mkdir()
+    (adapter / "adapter_config.json").write_text("{}")
+    _pickled_weights(adapter / "adapter_model.bin", trace)
+    with pytest.raises(BackendError, match=r"holds pickled weights only \(adapter_model\.bin\)"):
+        check_adapter(adapter)
+    (adapter / "adapter_model.bin").unlink()
+    with pytest.raises(BackendError, match=r"no adapter_model\.safetensors"):
+        check_adapter(adapter)
+    assert not trace.exists()
+
+
 def _config_file(tmp_path: Path, model: Path) -> Path:
     path = tmp_path / "config.yaml"
     path.write_text(f"context:\n  transformers:\n    model: {json.dumps(str(model))}\n")

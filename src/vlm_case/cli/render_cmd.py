@@ -8,7 +8,8 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
-from vlm_case.validation import InvalidInputError, load_yaml_mapping, to_plain
+from vlm_case.user_files import load_yaml_mapping
+from vlm_case.validation import InvalidInputError, to_plain
 
 DEFAULT_LEAD_GAP_M = 30.0
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.sim.route import RouteError
-from vlm_case.validation import read_text_file
+from vlm_case.user_files import read_text_file
 
 
 def _lanes(text: str) -> list[tuple[int, int]]:

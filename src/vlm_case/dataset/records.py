@@ -18,7 +18,8 @@ from typing import Any
 
 from vlm_case.context.labels import FIELD_TYPES, SceneContext
 from vlm_case.dataset.grid import Split
-from vlm_case.validation import InvalidInputError, read_text_file
+from vlm_case.user_files import read_text_file
+from vlm_case.validation import InvalidInputError
 
 IMAGE_KEYS = ("image", "image_path", "file_name", "path")
 LABEL_ALIASES = {"snow_slush": "snow"}

@@ -40,7 +40,8 @@ from vlm_case.loop.log_schema import (
     RunLog,
 )
 from vlm_case.loop.outcome import Outcome
-from vlm_case.validation import ConfigError, json_safe, load_yaml_text
+from vlm_case.user_files import load_yaml_text
+from vlm_case.validation import ConfigError, json_safe
 
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"

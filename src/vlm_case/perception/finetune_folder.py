@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 import json
+import pickle
 import shutil
 from pathlib import Path
 from typing import Any
@@ -157,19 +158,28 @@ def load_last(out: Path, model: Any, optimizer: Any, torch: Any) -> tuple[int, i
     try:
         state = torch.load(folder / "trainer.pt", map_location="cpu", weights_only=True)
         weights = load_file(str(folder / "adapter_model.safetensors"))
-    except (OSError, RuntimeError, ValueError) as error:
+        step, best_step, best = int(state["step"]), int(state["best_step"]), float(state["best"])
+        optimizer_state = state["optimizer"]
+    except (
+        OSError,
+        RuntimeError,
+        ValueError,
+        KeyError,
+        TypeError,
+        pickle.UnpicklingError,
+    ) as error:
         raise InvalidInputError(
             f"{folder}: cannot resume from it ({error}); use --overwrite"
         ) from None
     set_peft_model_state_dict(model, weights)
-    optimizer.load_state_dict(state["optimizer"])
+    optimizer.load_state_dict(optimizer_state)
     # Lines after the checkpoint belong to steps that will be run again.
     history = out / "history.jsonl"
     if history.exists():
         kept = [
             line
             for line in history.read_text(encoding="utf-8").splitlines()
-            if line.strip() and json.loads(line)["step"] <= state["step"]
+            if line.strip() and json.loads(line)["step"] <= step
         ]
         history.write_text("".join(f"{line}\n" for line in kept), encoding="utf-8")
-    return int(state["step"]), int(state["best_step"]), float(state["best"])
+    return step, best_step, best

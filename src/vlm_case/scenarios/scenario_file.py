@@ -36,13 +36,8 @@ from vlm_case.sim.camera.weather import CLEAR_NOON, PRESETS, CarlaConditions, la
 from vlm_case.sim.lead import LeadProfile, LeadSpec
 from vlm_case.sim.route import TOWNS, RouteError, route_csv_text
 from vlm_case.sim.scenario import ScenarioGroup
-from vlm_case.validation import (
-    ConfigError,
-    from_mapping,
-    load_yaml_mapping,
-    read_text_file,
-    require_finite,
-)
+from vlm_case.user_files import load_yaml_mapping, read_text_file
+from vlm_case.validation import ConfigError, brief, from_mapping, require_finite
 
 ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
 ENTRY_KEYS = frozenset(
@@ -94,7 +89,7 @@ def _entry(entry: Any, base: Path, where: str) -> ScenarioSpec:
     scenario_id = entry["id"]
     if not isinstance(scenario_id, str) or not ID_PATTERN.match(scenario_id):
         raise ConfigError(
-            f"{where}.id: {scenario_id!r} must be 1-80 letters, digits, '-', '_' or '.'"
+            f"{where}.id: {brief(scenario_id)} must be 1-80 letters, digits, '-', '_' or '.'"
         )
     target_kph = _positive(entry["target_speed_kph"], f"{where}.target_speed_kph")
     condition_id, context, conditions = _look(entry, where)
@@ -121,10 +116,10 @@ def _entry(entry: Any, base: Path, where: str) -> ScenarioSpec:
 
 def _positive(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
-    speed = require_finite(where, float(value))
+        raise ConfigError(f"{where}: expected a number, got {brief(value)}")
+    speed = require_finite(where, value)
     if not speed > 0.0:
-        raise ConfigError(f"{where}: must be > 0, got {value!r}")
+        raise ConfigError(f"{where}: must be > 0, got {brief(value)}")
     return speed
 
 
@@ -137,7 +132,7 @@ def _look(entry: dict[str, Any], where: str) -> tuple[str, Any, Any]:
     if condition_id is not None:
         if not isinstance(condition_id, str) or condition_id.upper() not in CONDITIONS:
             raise ConfigError(
-                f"{where}.condition: {condition_id!r} is not one of {', '.join(CONDITIONS)}"
+                f"{where}.condition: {brief(condition_id)} is not one of {', '.join(CONDITIONS)}"
             )
         condition = get_condition(condition_id)
         if raw_conditions is None:
@@ -173,7 +168,7 @@ def _lead(value: Any, where: str) -> LeadSpec:
 def _route(value: Any, base: Path, where: str) -> RouteSpec:
     if isinstance(value, str):
         if value.lower() not in TOWNS:
-            raise ConfigError(f"{where}: {value!r} is not a shipped town ({', '.join(TOWNS)})")
+            raise ConfigError(f"{where}: {brief(value)} is not a shipped town ({', '.join(TOWNS)})")
         return RouteSpec(value.lower())
     if not isinstance(value, dict):
         raise ConfigError(f"{where}: expected a town name or a mapping with csv or xodr")
@@ -228,22 +223,20 @@ def _surfaces(value: Any, where: str) -> tuple[SurfaceChange, ...]:
             surface = RoadSurface(item["surface"])
         except ValueError:
             raise ConfigError(
-                f"{at}.surface: {item['surface']!r} is not one of dry, wet, snow"
+                f"{at}.surface: {brief(item['surface'])} is not one of dry, wet, snow"
             ) from None
         from_m = item["from_m"]
         if isinstance(from_m, bool) or not isinstance(from_m, int | float):
-            raise ConfigError(f"{at}.from_m: expected a number, got {from_m!r}")
+            raise ConfigError(f"{at}.from_m: expected a number, got {brief(from_m)}")
         friction = item.get("friction")
         if friction is not None and (
             isinstance(friction, bool) or not isinstance(friction, int | float)
         ):
-            raise ConfigError(f"{at}.friction: expected a number, got {friction!r}")
+            raise ConfigError(f"{at}.friction: expected a number, got {brief(friction)}")
+        start_m = require_finite(f"{at}.from_m", from_m)
+        value_mu = None if friction is None else require_finite(f"{at}.friction", friction)
         try:
-            change = SurfaceChange(
-                require_finite(f"{at}.from_m", float(from_m)),
-                surface,
-                None if friction is None else float(friction),
-            )
+            change = SurfaceChange(start_m, surface, value_mu)
         except ConfigError as error:
             raise ConfigError(f"{at}.{error}") from None
         changes.append(change)
@@ -263,7 +256,7 @@ def conditions_from_mapping(data: dict[str, Any]) -> CarlaConditions:
         name = str(values.pop("preset"))
         known = {**PRESETS, **{c.condition_id: c.look for c in CONDITIONS.values()}}
         if name not in known:
-            raise ConfigError(f"preset: {name!r} is not one of {', '.join(known)}")
+            raise ConfigError(f"preset: {brief(name)} is not one of {', '.join(known)}")
         base = known[name]
     overrides = from_mapping(CarlaConditions, values)  # strict: names, types and ranges
     return replace(base, **{key: getattr(overrides, key) for key in values})

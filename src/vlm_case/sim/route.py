@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vlm_case.validation import ConfigError, read_text_file
+from vlm_case.user_files import read_text_file, shown_path
+from vlm_case.validation import ConfigError, brief
 
 FloatArray = NDArray[np.float64]
 
@@ -306,19 +307,36 @@ def route_from_samples(
     )
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_route_csv(path: Path | str, text: str | None = None) -> dict[str, FloatArray]:
     """Read a route CSV (columns :data:`ROUTE_COLUMNS`), validating its header and numbers."""
-    source = str(path)
+    source = shown_path(path)
     content = text if text is not None else read_text_file(Path(path), "route file", RouteError)
-    rows = list(csv.reader(content.splitlines()))
+    try:
+        rows = list(csv.reader(content.splitlines()))
+    except csv.Error as error:  # e.g. a field over the csv module's 128 kB limit
+        raise RouteError(f"{source}: not a route CSV ({error})") from None
     if not rows or tuple(rows[0]) != ROUTE_COLUMNS:
         raise RouteError(f"{source}: header must be {','.join(ROUTE_COLUMNS)}")
-    try:
-        data = np.array([[float(value) for value in row] for row in rows[1:]], dtype=np.float64)
-    except ValueError as error:
-        raise RouteError(f"{source}: not a number ({error})") from None
-    if data.ndim != 2 or data.shape[1] != len(ROUTE_COLUMNS):
-        raise RouteError(f"{source}: every row needs {len(ROUTE_COLUMNS)} values")
+    values: list[list[float]] = []
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(ROUTE_COLUMNS):
+            raise RouteError(
+                f"{source}: line {line}: {len(row)} values, every row needs {len(ROUTE_COLUMNS)}"
+            )
+        try:
+            values.append([float(value) for value in row])
+        except ValueError:
+            bad = next(value for value in row if not _is_number(value))
+            raise RouteError(f"{source}: line {line}: {brief(bad)} is not a number") from None
+    data = np.array(values, dtype=np.float64).reshape(-1, len(ROUTE_COLUMNS))
     return {name: data[:, i] for i, name in enumerate(ROUTE_COLUMNS)}
 
 

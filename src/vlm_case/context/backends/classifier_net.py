@@ -66,6 +66,47 @@ class WeightsError(ValueError):
     """A weights file is missing, truncated, of another format or of the wrong shape."""
 
 
+META_MAX_CHARS = 1 << 16
+"""The longest metadata record read (the saved one is about 1 kB)."""
+
+
+def _checked_members(archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
+    """The arrays of a weights archive, each checked against what the network needs before
+    any of it is read: no member but the expected ones, each a ``.npy`` whose header declares
+    the expected shape and a float dtype (the metadata: one string of bounded length), so a
+    member that declares terabytes, holds strings or objects, or was added is never loaded."""
+    shapes = expected_shapes()
+    members = {info.filename: info for info in archive.infolist()}
+    unexpected = sorted(set(members) - {f"{name}.npy" for name in [*shapes, "meta"]})
+    if unexpected:
+        raise WeightsError(f"holds members the network has no use for: {', '.join(unexpected)}")
+    raw: dict[str, np.ndarray] = {}
+    for member in members:
+        name = member.removesuffix(".npy")
+        with archive.open(member) as stream:
+            version = np.lib.format.read_magic(stream)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(stream)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(stream)
+            else:
+                raise WeightsError(f"{name}: .npy format version {version} is not read")
+            if name == "meta":
+                if shape != () or dtype.kind != "U" or dtype.itemsize > 4 * META_MAX_CHARS:
+                    raise WeightsError("meta: expected one string of at most 64 k characters")
+            elif shape != shapes[name]:
+                raise WeightsError(f"{name} has shape {shape}, expected {shapes[name]}")
+            elif dtype.kind != "f" or dtype.itemsize not in (4, 8):
+                raise WeightsError(f"{name} is of dtype {dtype}, expected float32")
+            count = int(np.prod(shape))
+            data = stream.read(count * dtype.itemsize)
+            if len(data) != count * dtype.itemsize:
+                raise WeightsError(f"{name}: truncated")
+            flat = np.frombuffer(data, dtype=dtype)
+            raw[name] = flat.reshape(shape, order="F") if fortran else flat.reshape(shape)
+    return raw
+
+
 @dataclass(frozen=True)
 class ClassifierWeights:
     """Validated weights and their metadata."""
@@ -81,14 +122,12 @@ class ClassifierWeights:
             WeightsError: naming the file and what is wrong with it.
         """
         try:
-            with Path(path).open("rb") as stream:
-                archive = np.load(stream, allow_pickle=False)
-                if not isinstance(archive, np.lib.npyio.NpzFile):
-                    raise ValueError("a single array, not an .npz archive")
-                with archive:
-                    raw = {name: archive[name] for name in archive.files}
+            with zipfile.ZipFile(Path(path)) as archive:
+                raw = _checked_members(archive)
         except FileNotFoundError:
             raise WeightsError(f"{path}: no such weights file") from None
+        except WeightsError as error:
+            raise WeightsError(f"{path}: {error}") from None
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise WeightsError(f"{path}: not a readable .npz weights file ({error})") from None
         return cls.from_arrays(raw, str(path))
@@ -102,6 +141,8 @@ class ClassifierWeights:
             meta = json.loads(str(raw["meta"]))
         except json.JSONDecodeError as error:
             raise WeightsError(f"{source}: meta is not JSON ({error.msg})") from None
+        except RecursionError:
+            raise WeightsError(f"{source}: meta is nested too deeply to be a record") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise WeightsError(f"{source}: not a {FORMAT} file")
         if meta.get("version") != FORMAT_VERSION:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import pickle
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,6 +203,35 @@ def refuse_remote_code(location: str | Path) -> None:
             )
 
 
+PICKLED_WEIGHTS = (".bin", ".pt", ".pth", ".pkl", ".ckpt")
+"""Suffixes of weight files in Python's pickle format, which can run code when loaded."""
+
+
+def refuse_pickled_weights(location: str | Path) -> None:
+    """Refuse a local checkpoint or adapter folder whose weights are pickled only.
+
+    Weights are loaded from safetensors files alone (``use_safetensors=True``, and an
+    adapter must hold ``adapter_model.safetensors``): a pickle can carry code, and a
+    restricted unpickler's refusals would surface as tracebacks, so such a folder is refused
+    in one line before anything is opened. A hub id is left to ``use_safetensors``.
+
+    Raises:
+        BackendError: the folder holds pickled weights and no safetensors file.
+    """
+    folder = Path(location)
+    if not folder.is_dir():
+        return
+    files = [entry for entry in folder.iterdir() if entry.is_file()]
+    if any(entry.suffix == ".safetensors" for entry in files):
+        return
+    pickled = sorted(entry.name for entry in files if entry.suffix in PICKLED_WEIGHTS)
+    if pickled:
+        raise BackendError(
+            f"{folder}: holds pickled weights only ({', '.join(pickled[:3])}); vlm-case loads "
+            "safetensors only (a pickle can run code): convert them first"
+        )
+
+
 def load_processor(model: str, max_pixels: int, local_files_only: bool = False) -> VlmProcessor:
     """The tokenizer and image processor of a checkpoint (folder or hub id); never code of
     the checkpoint's own (:func:`refuse_remote_code`)."""
@@ -232,6 +262,9 @@ def check_adapter(adapter: str | Path) -> Path:
         raise BackendError(f"adapter {str(path)!r}: no such folder")
     if not (path / "adapter_config.json").is_file():
         raise BackendError(f"adapter {str(path)!r}: no adapter_config.json (not a PEFT adapter)")
+    if not (path / "adapter_model.safetensors").is_file():
+        refuse_pickled_weights(path)
+        raise BackendError(f"adapter {str(path)!r}: no adapter_model.safetensors")
     return path
 
 
@@ -256,6 +289,7 @@ def load_model(
     from transformers import AutoConfig, AutoModelForImageTextToText
 
     refuse_remote_code(model)
+    refuse_pickled_weights(model)
     adapter_path = check_adapter(adapter) if adapter is not None else None
     if adapter_path is not None:
         refuse_remote_code(adapter_path)
@@ -280,9 +314,10 @@ def load_model(
             dtype=resolve_dtype(dtype, where),
             local_files_only=local_files_only,
             trust_remote_code=False,
+            use_safetensors=True,
             **options,
         )
-    except (OSError, ValueError, ImportError) as error:
+    except (OSError, ValueError, ImportError, pickle.UnpicklingError) as error:
         raise BackendError(f"cannot load the weights of {model!r}: {error}") from None
     if adapter_path is not None:
         try:
@@ -291,7 +326,7 @@ def load_model(
             raise BackendError("a LoRA adapter needs peft: pip install 'vlm-case[vlm]'") from None
         try:
             network = PeftModel.from_pretrained(network, str(adapter_path))
-        except (OSError, ValueError, RuntimeError) as error:
+        except (OSError, ValueError, RuntimeError, pickle.UnpicklingError) as error:
             raise BackendError(f"cannot apply the adapter {str(adapter_path)!r}: {error}") from None
     if quantization is None:
         network.to(where)

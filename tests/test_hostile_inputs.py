@@ -1,0 +1,272 @@
+"""Hostile user files end in bounded time and memory with exit 2 and one line naming them.
+
+Each test builds its hostile input itself: YAML alias bombs in any value, special files
+(FIFOs, devices), huge sparse files, unhashable keys, deep nesting, huge integers, oversized
+CSV fields, and paths that cannot be printed as they are. Each runs the real command line in a
+process of its own (:func:`tests.hostile.run_cli`), killed if it does not answer.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from tests.hostile import assert_refused, run_cli, snapshot
+from vlm_case.user_files import YAML_MAX_DEPTH, load_yaml_text
+from vlm_case.validation import ConfigError
+
+BOMB = (
+    "[&a [lol, lol, lol, lol, lol, lol, lol, lol, lol], "
+    + ", ".join(
+        f"&{name} [{', '.join([f'*{previous}'] * 9)}]"
+        for previous, name in zip("abcdefgh", "bcdefghi", strict=True)
+    )
+    + "]"
+)
+"""A flow list of about 350 bytes whose last item stands for 9**9 strings (9 levels of 9x)."""
+
+SCENARIO = {
+    "id": "x",
+    "route": "town03",
+    "condition": "N1",
+    "target_speed_kph": "40",
+}
+
+
+def _scenario_file(path: Path, **values: str) -> Path:
+    entry = {**SCENARIO, **values}
+    body = "".join(f"    {key}: {value}\n" for key, value in entry.items())
+    path.write_text("scenarios:\n  - " + body.lstrip(), encoding="utf-8")
+    return path
+
+
+def _sweep(scenarios: Path | str, store: Path) -> list[str | bytes]:
+    return [
+        "experiment",
+        "run",
+        "--scenarios",
+        str(scenarios),
+        "--controllers",
+        "pure-pursuit",
+        "--seeds",
+        "0",
+        "--context",
+        "oracle",
+        "--store",
+        str(store),
+        "--no-progress",
+    ]
+
+
+def _run_with_route(route: Path | str, out: Path) -> list[str | bytes]:
+    return [
+        "run",
+        "--town",
+        "town03",
+        "--scenario",
+        "N1",
+        "--speed-kph",
+        "30",
+        "--context",
+        "oracle",
+        "--route-csv",
+        str(route),
+        "--out",
+        str(out),
+    ]
+
+
+def test_the_bomb_is_one() -> None:
+    """The test input is what it says: small, and far too large once expanded."""
+    assert len(BOMB) < 400
+    with pytest.raises(ConfigError, match="expand to more than"):
+        load_yaml_text(f"x: {BOMB}\n", "f")
+
+
+@pytest.mark.parametrize(
+    "field",
+    ["envelope.standstill_gap_m", "context.openai.model", "controller.name", "vehicle.mass_kg"],
+)
+def test_an_alias_bomb_in_a_configuration_value_is_refused_at_once(
+    tmp_path: Path, field: str
+) -> None:
+    *sections, key = field.split(".")
+    text = "".join(f"{'  ' * depth}{name}:\n" for depth, name in enumerate(sections))
+    text += f"{'  ' * len(sections)}{key}: {BOMB}\n"
+    config = tmp_path / "config.yaml"
+    config.write_text(text, encoding="utf-8")
+    ran = run_cli(["--config", str(config), "config"], tmp_path, timeout_s=30)
+    assert_refused(ran, "config.yaml", "aliases", max_mib=600)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("target_speed_kph", BOMB),
+        ("id", BOMB),
+        ("condition", BOMB),
+        ("route", f"{{csv: {BOMB}}}"),
+        ("lead", f"{{profile: brake_to_stop, speed_kph: 40, brake_model: {BOMB}}}"),
+        ("surfaces", f"[{{from_m: 10, surface: {BOMB}}}]"),
+    ],
+)
+def test_an_alias_bomb_in_a_scenario_value_is_refused_at_once(
+    tmp_path: Path, field: str, value: str
+) -> None:
+    scenarios = _scenario_file(tmp_path / "s.yaml", **{field: value})
+    ran = run_cli(_sweep(scenarios, tmp_path / "store"), tmp_path, timeout_s=30)
+    assert_refused(ran, "s.yaml", "aliases", max_mib=600)
+    assert not (tmp_path / "store").exists()
+
+
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.parametrize("role", ["config", "scenarios", "route-csv", "csv-in-scenarios"])
+def test_a_fifo_is_refused_without_blocking(tmp_path: Path, role: str) -> None:
+    fifo = _fifo(tmp_path / "pipe")
+    if role == "config":
+        args: list[str | bytes] = ["--config", str(fifo), "config"]
+    elif role == "scenarios":
+        args = _sweep(fifo, tmp_path / "store")
+    elif role == "route-csv":
+        args = _run_with_route(fifo, tmp_path / "out")
+    else:
+        scenarios = _scenario_file(tmp_path / "s.yaml", route="{csv: pipe}")
+        args = _sweep(scenarios, tmp_path / "store")
+    ran = run_cli(args, tmp_path, timeout_s=30)
+    assert_refused(ran, "pipe", "FIFO")
+    assert not (tmp_path / "store").exists()
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+@pytest.mark.parametrize("role", ["config", "scenarios", "route-csv"])
+def test_a_device_is_refused_without_reading_it(tmp_path: Path, device: str, role: str) -> None:
+    if not Path(device).exists():
+        pytest.skip(f"{device} is not on this machine")
+    if role == "config":
+        args: list[str | bytes] = ["--config", device, "config"]
+    elif role == "scenarios":
+        args = _sweep(device, tmp_path / "store")
+    else:
+        args = _run_with_route(device, tmp_path / "out")
+    ran = run_cli(args, tmp_path, timeout_s=30)
+    assert_refused(ran, device, "character device", max_mib=600)
+
+
+@pytest.mark.parametrize("role", ["config", "scenarios", "route-csv"])
+def test_a_two_gigabyte_sparse_file_is_refused_before_reading(tmp_path: Path, role: str) -> None:
+    huge = tmp_path / "huge.txt"
+    with huge.open("wb") as stream:
+        stream.truncate(2 << 30)  # sparse: no disk used
+    if role == "config":
+        args: list[str | bytes] = ["--config", str(huge), "config"]
+    elif role == "scenarios":
+        args = _sweep(huge, tmp_path / "store")
+    else:
+        args = _run_with_route(huge, tmp_path / "out")
+    ran = run_cli(args, tmp_path, timeout_s=30)
+    assert_refused(ran, "huge.txt", "2147483648 bytes, over the", max_mib=600)
+
+
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        ("? [1, 2]\n: 3\n", "a key must be a name"),
+        ("envelope:\n  ? {a: 1}\n  : 3\n", "a key must be a name"),
+        ("envelope:\n  standstill_gap_m: " + "[" * 50_000 + "]" * 50_000 + "\n", "nested deeper"),
+        (
+            "envelope:\n  standstill_gap_m: " + "[" * (YAML_MAX_DEPTH + 1) + "]" * 65 + "\n",
+            "nested deeper",
+        ),
+        ("envelope:\n  standstill_gap_m: " + "9" * 400 + "\n", "too large for a number"),
+        ("envelope:\n  standstill_gap_m: " + "9" * 5000 + "\n", "a value YAML cannot read"),
+        ("a: &a [*a]\n", "refers to itself"),
+    ],
+    ids=["list-key", "mapping-key", "deep-50000", "deep-65", "400-digits", "5000-digits", "loop"],
+)
+def test_a_malformed_configuration_is_one_line_naming_the_file(
+    tmp_path: Path, text: str, named: str
+) -> None:
+    config = tmp_path / "bad.yaml"
+    config.write_text(text, encoding="utf-8")
+    ran = run_cli(["--config", str(config), "config"], tmp_path, timeout_s=30)
+    assert_refused(ran, "bad.yaml", named)
+
+
+def test_a_400_digit_speed_in_a_scenario_names_its_field(tmp_path: Path) -> None:
+    scenarios = _scenario_file(tmp_path / "s.yaml", target_speed_kph="9" * 400)
+    ran = run_cli(_sweep(scenarios, tmp_path / "store"), tmp_path, timeout_s=30)
+    assert_refused(ran, "s.yaml", "scenarios[0].target_speed_kph", "too large")
+
+
+def test_a_field_path_is_named_once(tmp_path: Path) -> None:
+    scenarios = _scenario_file(tmp_path / "s.yaml", surfaces="[{from_m: .inf, surface: snow}]")
+    ran = run_cli(_sweep(scenarios, tmp_path / "store"), tmp_path, timeout_s=30)
+    assert_refused(ran, "s.yaml", "scenarios[0].surfaces[0].from_m: must be finite")
+    assert ran.err.count("scenarios[0]") == 1
+
+
+def test_a_csv_field_over_the_csv_limit_is_one_line(tmp_path: Path) -> None:
+    route = tmp_path / "route.csv"
+    header = "s_m,x_m,y_m,heading_rad,curvature_1pm,lane_width_m\n"
+    route.write_text(header + "0," + "1" * 200_000 + ",0,0,0,3.5\n", encoding="utf-8")
+    ran = run_cli(_run_with_route(route, tmp_path / "out"), tmp_path, timeout_s=30)
+    assert_refused(ran, "route.csv", "not a route CSV")
+    assert len(ran.err) < 500
+
+
+def test_a_route_value_that_is_not_a_number_is_named_by_line(tmp_path: Path) -> None:
+    route = tmp_path / "route.csv"
+    header = "s_m,x_m,y_m,heading_rad,curvature_1pm,lane_width_m\n"
+    route.write_text(header + "0,0,0,0,0,3.5\n1," + "x" * 5000 + ",0,0,0,3.5\n")
+    ran = run_cli(_run_with_route(route, tmp_path / "out"), tmp_path, timeout_s=30)
+    assert_refused(ran, "route.csv", "line 3", "is not a number")
+    assert len(ran.err) < 500
+
+
+def test_yaml_1_2_floats_are_numbers() -> None:
+    """``1.0e308`` and ``1e-3`` are floats (YAML 1.1 would read them as strings); ``1e999``
+    is then refused as not finite, not as "not a number"."""
+    assert load_yaml_text("a: 1.0e308\nb: 1e-3\nc: -2E+2\nd: 1_000\n", "f") == {
+        "a": 1.0e308,
+        "b": 1e-3,
+        "c": -200.0,
+        "d": 1000,
+    }
+    assert load_yaml_text("a: 1e3x\nb: e3\n", "f") == {"a": "1e3x", "b": "e3"}
+
+
+def test_an_infinite_float_names_its_field(tmp_path: Path) -> None:
+    config = tmp_path / "c.yaml"
+    config.write_text("envelope:\n  standstill_gap_m: 1.0e999\n", encoding="utf-8")
+    ran = run_cli(["--config", str(config), "config"], tmp_path, timeout_s=30)
+    assert_refused(ran, "c.yaml", "envelope.standstill_gap_m", "finite")
+
+
+@pytest.mark.parametrize(
+    "name", [b"bad\xffname.yaml", b"new\nline.yaml"], ids=["not-utf8", "newline"]
+)
+def test_a_path_that_cannot_print_as_it_is_is_named_escaped(tmp_path: Path, name: bytes) -> None:
+    path = os.fsencode(tmp_path) + b"/" + name
+    with open(path, "wb") as stream:
+        stream.write(b"envelope: [1\n")  # not valid YAML
+    ran = run_cli([b"--config", path, b"config"], tmp_path, timeout_s=30)
+    escaped = "bad\\udcffname.yaml" if b"\xff" in name else "new\\x0aline.yaml"
+    assert_refused(ran, escaped, "not valid YAML")
+
+
+def test_a_nul_in_a_path_names_the_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from vlm_case.cli.main import main
+
+    before = snapshot(tmp_path)
+    assert main(["--config", str(tmp_path / "a\x00b.yaml"), "config"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "a\\x00b.yaml: not a usable path" in err
+    assert snapshot(tmp_path) == before
