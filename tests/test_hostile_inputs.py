@@ -270,3 +270,35 @@ def test_a_nul_in_a_path_names_the_path(tmp_path: Path, capsys: pytest.CaptureFi
     assert len(err.splitlines()) == 1
     assert "a\\x00b.yaml: not a usable path" in err
     assert snapshot(tmp_path) == before
+
+
+def _run_n1(out: Path, *more: str) -> list[str | bytes]:
+    base = ["run", "--town", "town03", "--scenario", "N1", "--context", "oracle"]
+    return [*base, "--out", str(out), *more]
+
+
+def test_a_speed_that_would_run_for_hours_is_refused(tmp_path: Path) -> None:
+    ran = run_cli(_run_n1(tmp_path / "out", "--speed-kph", "0.1"), tmp_path, timeout_s=60)
+    assert_refused(ran, "target speed 0.1 km/h is below the 5 km/h")
+    assert not (tmp_path / "out").exists()
+    scenarios = _scenario_file(
+        tmp_path / "s.yaml", condition="C1", lead="{profile: constant_speed, speed_kph: 1}"
+    )
+    ran = run_cli(_sweep(scenarios, tmp_path / "store"), tmp_path, timeout_s=60)
+    assert_refused(ran, "lead speed 1 km/h is below the 5 km/h")
+    assert not (tmp_path / "store").exists()
+
+
+@pytest.mark.parametrize("seed", [str(2**63), "-1", str(10**30)])
+def test_a_seed_outside_the_stored_range_is_refused_before_anything_runs(
+    tmp_path: Path, seed: str
+) -> None:
+    ran = run_cli(_run_n1(tmp_path / "out", "--speed-kph", "30", "--seed", seed), tmp_path)
+    assert_refused(ran, "--seed: must be an integer from 0 to 2**63 - 1")
+    assert not (tmp_path / "out").exists()
+    scenarios = _scenario_file(tmp_path / "s.yaml")
+    args = [*_sweep(scenarios, tmp_path / "store")]
+    args[args.index("--seeds") + 1] = seed
+    ran = run_cli(args, tmp_path)
+    assert_refused(ran, "seeds: must be an integer from 0 to 2**63 - 1")
+    assert not (tmp_path / "store").exists()

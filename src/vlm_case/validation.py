@@ -60,6 +60,23 @@ def require_finite(name: str, value: float) -> float:
     return number
 
 
+SEED_MAX = 2**63 - 1
+"""The largest seed: a run's seed is stored as a signed 64-bit integer."""
+
+
+def check_seeds(name: str, seeds: typing.Iterable[Any]) -> tuple[int, ...]:
+    """``seeds`` as integers in 0..:data:`SEED_MAX`, or :class:`InvalidInputError` naming
+    the first that is not (checked before anything runs, so none is stored half)."""
+    checked = []
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+            raise InvalidInputError(
+                f"{name}: must be an integer from 0 to 2**63 - 1, got {brief(seed)}"
+            )
+        checked.append(seed)
+    return tuple(checked)
+
+
 def require_positive(name: str, value: float) -> float:
     """Return ``value`` if it is a finite number > 0."""
     number = require_finite(name, value)

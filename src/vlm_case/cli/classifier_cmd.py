@@ -9,7 +9,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.cli.table1 import add_eval_arguments, evaluation_result
 from vlm_case.config import VlmCaseConfig
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, check_seeds
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -46,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def train_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Train and write the weights."""
+    check_seeds("--seed", (args.seed,))
     from vlm_case.perception.config import ClassifierTrainingConfig
     from vlm_case.perception.train import train_classifier
 

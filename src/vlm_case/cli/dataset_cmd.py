@@ -10,7 +10,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.cli.render_cmd import image_size
 from vlm_case.config import VlmCaseConfig
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, check_seeds
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -52,6 +52,7 @@ def route_span(text: str) -> tuple[float, float]:
 
 def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Render (or resume) the dataset."""
+    check_seeds("--seed", (args.seed,))
     from vlm_case.dataset.render import render_dataset
 
     del config

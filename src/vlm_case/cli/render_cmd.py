@@ -9,7 +9,7 @@ from pathlib import Path
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.user_files import load_yaml_mapping
-from vlm_case.validation import InvalidInputError, to_plain
+from vlm_case.validation import InvalidInputError, check_seeds, to_plain
 
 DEFAULT_LEAD_GAP_M = 30.0
 
@@ -59,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Render the frame and write it."""
+    check_seeds("--seed", (args.seed,))
     import numpy as np
     from PIL import Image
 

@@ -14,7 +14,7 @@ from vlm_case.control.mpc.config import SolverKind
 from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.scenarios.paper import CONDITIONS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, check_seeds
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -100,6 +100,7 @@ def with_choices(config: VlmCaseConfig, args: argparse.Namespace) -> VlmCaseConf
 
 def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Run one episode and store it (the folder appears whole, or not at all)."""
+    check_seeds("--seed", (args.seed,))
     from vlm_case.episode.compose import compose_run  # loads the simulator
     from vlm_case.episode.storage import run_directory, write_run_files
 

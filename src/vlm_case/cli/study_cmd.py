@@ -13,7 +13,7 @@ from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import check_executor
 from vlm_case.experiments.studies.protocol import StudyOptions, StudySpec, run_study
 from vlm_case.experiments.studies.registry import STUDIES
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import check_seeds
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,8 +50,7 @@ def _add_study_arguments(parser: argparse.ArgumentParser, spec: StudySpec) -> No
 def _options(args: argparse.Namespace) -> StudyOptions:
     """The command line's options, checked."""
     check_executor(args.executor, args.workers, args.address)
-    if any(seed < 0 for seed in args.seeds):
-        raise InvalidInputError("--seeds: must be >= 0")
+    check_seeds("--seeds", args.seeds)
     return StudyOptions(
         seeds=tuple(args.seeds),
         quick=args.quick,

@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.constants import KPH
 from vlm_case.context.backends.base import ContextBackend
 from vlm_case.context.backends.registry import make_backend
 from vlm_case.context.runner import ContextRunner
@@ -36,7 +37,7 @@ from vlm_case.sim.lead import LeadSpec, LeadVehicle
 from vlm_case.sim.plant import Plant
 from vlm_case.sim.route import Route, load_route
 from vlm_case.sim.scenario import Scenario
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, check_seeds
 from vlm_case.vehicle.state import initial_state
 
 
@@ -53,17 +54,30 @@ class HasSpeeds(Protocol):
     def lead(self) -> LeadSpec | None: ...
 
 
+MIN_SPEED_KPH = 5.0
+"""The slowest ego target or lead speed a run accepts. A run lasts its route at its speed
+(and times out at ``loop.timeout_factor`` times that): a 350 m route at 0.1 km/h would be
+3.5 simulated hours, 250,000 control steps, for a question no scenario asks."""
+
+
 def check_speeds(scenario: HasSpeeds, config: VlmCaseConfig) -> None:
-    """Reject a scenario whose ego target or lead speed the vehicle cannot reach.
+    """Reject a scenario whose ego target or lead speed the vehicle cannot reach, or that is
+    below :data:`MIN_SPEED_KPH`.
 
     Raises:
-        InvalidInputError: a speed beyond ``config.vehicle.top_speed_mps``.
+        InvalidInputError: a speed beyond ``config.vehicle.top_speed_mps`` or below the
+            minimum.
     """
     top = config.vehicle.top_speed_mps
     speeds = {"target speed": scenario.target_speed_mps}
     if scenario.lead is not None:
         speeds["lead speed"] = scenario.lead.speed_mps
     for what, speed in speeds.items():
+        if speed < MIN_SPEED_KPH * KPH:
+            raise InvalidInputError(
+                f"{scenario.scenario_id}: {what} {3.6 * speed:.4g} km/h is below the "
+                f"{MIN_SPEED_KPH:g} km/h a run accepts (slower runs would last hours)"
+            )
         if speed > top:
             raise InvalidInputError(
                 f"{scenario.scenario_id}: {what} {3.6 * speed:.4g} km/h is beyond the "
@@ -158,8 +172,9 @@ def compose_loop(
         backend: a context backend of your own instead of the one ``config.context`` names.
 
     Raises:
-        InvalidInputError: a speed the vehicle cannot reach.
+        InvalidInputError: a speed the vehicle cannot reach, or a seed outside 0..2**63 - 1.
     """
+    check_seeds("seed", (seed,))
     check_speeds(scenario, config)
     course = route if route is not None else load_route(scenario.town)
     perception = build_perception(config, scenario, course, seed, backend)

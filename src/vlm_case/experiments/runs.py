@@ -28,7 +28,7 @@ from vlm_case.config import VlmCaseConfig, dump_config
 from vlm_case.scenarios.catalogue import RouteSpec, ScenarioSpec, group_plan, paper_catalogue
 from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
-from vlm_case.validation import InvalidInputError, json_safe, to_plain
+from vlm_case.validation import check_seeds, json_safe, to_plain
 
 RESULTS_VERSION = 1
 """Bumped whenever a change of the simulator, controllers or metrics changes what a run
@@ -85,12 +85,10 @@ def plan_runs(
     """Every (scenario, controller, seed) over one resolved configuration.
 
     Raises:
-        InvalidInputError: a negative seed, or a scenario that asks a speed beyond the
+        InvalidInputError: a seed outside 0..2**63 - 1, or a scenario that asks a speed beyond the
             vehicle's top speed.
     """
-    negative = [seed for seed in seeds if seed < 0]
-    if negative:
-        raise InvalidInputError(f"seeds: must be >= 0, got {negative[0]}")
+    check_seeds("seeds", seeds)
     from vlm_case.episode.compose import check_speeds  # loads the simulator
 
     for spec in scenarios:
