@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from vlm_case.control.pure_pursuit.config import PurePursuitConfig
 from vlm_case.control.pure_pursuit.controller import SpeedPI, lookahead_m, pure_pursuit_steer_rad
@@ -189,3 +191,32 @@ def test_nan_commands_are_never_integrated() -> None:
     np.testing.assert_array_equal(plant.state_vector, before)
     with pytest.raises(ValueError, match="friction"):
         plant.advance(steer_rad=0.0, accel_mps2=0.0, friction=0.0)
+
+
+@pytest.fixture(scope="module")
+def shared_plant() -> Plant:
+    return Plant()
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    friction=st.floats(-6.0, math.log10(1.2)).map(lambda exponent: 10.0**exponent),
+    start_mps=st.sampled_from([0.0, 0.05, 0.3, 5.0, 25.0]),
+    accel_cmd=st.floats(-10.0, 4.0),
+    seconds=st.sampled_from([0.5, 2.0, 5.0]),
+)
+def test_the_road_bounds_how_fast_the_speed_changes_at_every_friction(
+    shared_plant: Plant, friction: float, start_mps: float, accel_cmd: float, seconds: float
+) -> None:
+    """Whatever is commanded, the speed changes no faster than the road allows, |dv| <=
+    mu g t, down to mu = 1e-6 (where the kinematic model near standstill once moved a car
+    from rest at the commanded 4 m/s^2), from rest and at speed."""
+    plant = shared_plant
+    plant.reset(initial_state(plant.parameters, x_m=0, y_m=0, yaw_rad=0, speed_mps=start_mps))
+    steps = round(seconds / plant.period_s)
+    for _ in range(steps):
+        plant.advance(steer_rad=0.0, accel_mps2=accel_cmd, friction=friction)
+    change_mps = abs(plant.state.speed_mps - start_mps)
+    assert change_mps <= friction * G * seconds * 1.001 + 1e-9

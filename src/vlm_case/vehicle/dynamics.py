@@ -33,6 +33,7 @@ from typing import Any
 import casadi as ca
 
 from vlm_case.casadi_ops import CASADI
+from vlm_case.constants import GRAVITY_MPS2
 from vlm_case.vehicle.axles import (
     axle_loads_n,
     brake_front_share,
@@ -184,11 +185,18 @@ def _wheel_rates(state: Any, forces_x: Pair, drives: Pair, brakes: Pair, p: Vehi
 
 
 def _kinematic_rates(
-    state: Any, steer_rate: Any, grounds: Pair, p: VehicleConfig
+    state: Any, steer_rate: Any, grounds: Pair, friction: Any, p: VehicleConfig
 ) -> tuple[Any, Any, Any, Pair, Any]:
     """The kinematic single-track model CommonRoad blends in near standstill:
-    (d side slip, d yaw rate, yaw rate, wheel rates, d speed)."""
-    steer, speed, beta, accel = state[2], state[3], state[6], state[9]
+    (d side slip, d yaw rate, yaw rate, wheel rates, d speed).
+
+    Its acceleration is the lagged command held to the friction limit ``mu g``: the
+    kinematic model has no tyres, and without that bound it would move a car from rest (or
+    stop one) at any road friction, 4 m/s^2 on a road of mu = 1e-6.
+    """
+    steer, speed, beta = state[2], state[3], state[6]
+    grip = friction * GRAVITY_MPS2
+    accel = ca.fmin(ca.fmax(state[9], -grip), grip)
     lr, wheelbase, radius = p.cg_to_rear_axle_m, p.wheelbase_m, p.wheel_radius_m
     kin_beta_rate = (lr * steer_rate) / (
         wheelbase * ca.cos(steer) ** 2 * (1.0 + (ca.tan(steer) ** 2 * lr / wheelbase) ** 2)
@@ -231,7 +239,7 @@ def dynamics(state: Any, command: Any, friction: Any, p: VehicleConfig) -> Any:
     omega_f_rate, omega_r_rate = _wheel_rates(state, forces_x, drives, brakes, p)
     # 7. Kinematic single-track model for (near) standstill, blended in as CommonRoad does.
     kin_beta_rate, kin_yaw_accel, kin_yaw_rate, kin_omega, kin_accel = _kinematic_rates(
-        state, steer_rate, grounds, p
+        state, steer_rate, grounds, friction, p
     )
     weight = 0.5 * (
         ca.tanh((speed - p.kinematic_blend_speed_mps) / p.kinematic_blend_width_mps) + 1.0

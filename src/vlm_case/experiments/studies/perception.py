@@ -32,6 +32,7 @@ from typing import Any
 
 from vlm_case.analysis.aggregate import cell_metrics
 from vlm_case.config import VlmCaseConfig
+from vlm_case.constants import KPH
 from vlm_case.context.backends.config import SURROGATE_ACCURACY_FIELDS, SurrogateErrorMode
 from vlm_case.context.backends.surrogate import DIRECTED_ERRORS
 from vlm_case.experiments.runs import RunSpec, plan_runs
@@ -62,7 +63,7 @@ class ScenarioSet:
 def fog_braking_spec(town: str, speed_kph: float) -> ScenarioSpec:
     """The L2 condition (dry, dense fog, day) with the lead braking to a stop."""
     spec = paper_spec(town, "L2", speed_kph)
-    lead = LeadSpec(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=speed_kph / 3.6)
+    lead = LeadSpec(profile=LeadProfile.BRAKE_TO_STOP, speed_mps=speed_kph * KPH)
     return replace(
         spec,
         scenario_id=f"{town}-L2brake-{round(speed_kph)}",
