@@ -38,7 +38,17 @@ import vlm_case
 PACKAGE_ROOT = Path(vlm_case.__file__).parent
 
 LAYER_ORDER: tuple[tuple[str, ...], ...] = (
-    ("validation", "user_files", "constants", "ops", "casadi_ops", "workers", "codegen", "folders"),
+    (
+        "validation",
+        "user_files",
+        "outputs",
+        "constants",
+        "ops",
+        "casadi_ops",
+        "workers",
+        "codegen",
+        "folders",
+    ),
     ("vehicle",),
     ("envelope", "estimation"),
     ("context",),

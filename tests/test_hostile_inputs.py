@@ -302,3 +302,93 @@ def test_a_seed_outside_the_stored_range_is_refused_before_anything_runs(
     ran = run_cli(args, tmp_path)
     assert_refused(ran, "seeds: must be an integer from 0 to 2**63 - 1")
     assert not (tmp_path / "store").exists()
+
+
+# Output paths: nothing of the user's is replaced, written through a link or left half-done.
+
+
+def _in_process(capsys: pytest.CaptureFixture[str], argv: list[str]) -> tuple[int, str]:
+    from vlm_case.cli.main import main
+
+    code = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    return code, err
+
+
+@pytest.mark.parametrize("out", [".", "..", "/"])
+def test_a_run_never_replaces_the_working_folder_or_its_parents(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], out: str
+) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "thesis.tex").write_text("years of work")
+    monkeypatch.chdir(work)
+    before = snapshot(tmp_path)
+    code, err = _in_process(
+        capsys, [*map(str, _run_n1(Path(out), "--speed-kph", "30")), "--overwrite"]
+    )
+    assert code == 2
+    assert "working folder" in err or "names no run folder" in err
+    assert snapshot(tmp_path) == before  # no staging folder left behind
+
+
+def test_a_name_too_long_for_the_file_system_is_refused_first(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    before = snapshot(tmp_path)
+    code, err = _in_process(
+        capsys, [*map(str, _run_n1(tmp_path / ("r" * 300), "--speed-kph", "30"))]
+    )
+    assert code == 2
+    assert "may have at most 200 bytes" in err
+    assert snapshot(tmp_path) == before
+
+
+def test_tables_and_figures_into_a_file_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vlm_case.experiments.store import ResultStore
+
+    ResultStore(tmp_path / "store").close()
+    target = tmp_path / "notes.txt"
+    target.write_text("mine")
+    for command in ("tables", "figures"):
+        argv = ["experiment", command, "--store", str(tmp_path / "store"), "--out", str(target)]
+        code, err = _in_process(capsys, argv)
+        assert code == 2
+        assert "notes.txt: exists and is not a folder" in err
+    assert target.read_text() == "mine"
+
+
+def _render(out: Path, *more: str) -> list[str]:
+    return ["render", "--town", "town03", "--scenario", "N1", "--out", str(out), *more]
+
+
+def test_render_route_and_plot_never_write_through_a_link_or_over_a_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("someone else's")
+    link = tmp_path / "frame.png"
+    link.symlink_to(victim)
+    existing = tmp_path / "old.png"
+    existing.write_text("kept")
+    xodr = tmp_path / "map.xodr"
+    xodr.write_text("<OpenDRIVE/>")
+    route = ["route", "--xodr", str(xodr), "--lanes", "1:1", "--length-m", "100", "--out"]
+    plot = ["plot", str(tmp_path / "some-run"), "--out"]
+    before = snapshot(tmp_path)
+    for argv, named in [
+        (_render(link), "symbolic link"),
+        (_render(link, "--overwrite"), "symbolic link"),
+        (_render(existing), "already exists (pass --overwrite"),
+        ([*route, str(link)], "symbolic link"),
+        ([*route, str(existing)], "already exists (pass --overwrite"),
+        ([*plot, str(link), "--overwrite"], "symbolic link"),
+        ([*plot, str(existing)], "already exists (pass --overwrite"),
+    ]:
+        code, err = _in_process(capsys, argv)
+        assert code == 2, argv
+        assert named in err, (argv, err)
+    assert snapshot(tmp_path) == before

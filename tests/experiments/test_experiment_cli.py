@@ -192,7 +192,7 @@ def test_reproduce_writes_the_report_and_resumes(
     [
         (["--address", "auto"], "--address: only the ray executor"),
         (["--workers", "0"], "--workers: must be >= 1"),
-        (["--seeds", "-1"], "seeds: must be >= 0"),
+        (["--seeds", "-1"], "seeds: must be an integer from 0 to 2**63 - 1"),
     ],
 )
 def test_bad_sweep_settings_touch_no_store(

@@ -16,6 +16,7 @@ from vlm_case.control.registry import CONTROLLERS
 from vlm_case.experiments.executors import ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
+from vlm_case.outputs import output_folder
 from vlm_case.scenarios.paper import PAPER_SEEDS, Group
 from vlm_case.validation import InvalidInputError
 
@@ -206,9 +207,10 @@ def tables_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
     from vlm_case.analysis.tables import to_markdown, write_tables
 
     del config
+    out = output_folder(args.out, "tables folder")
     with ResultStore(args.store, read_only=True) as store:
         records = select_records(store, args.context)
-    tables = write_tables(records, args.out)
+    tables = write_tables(records, out)
     text = "\n".join(to_markdown(table, beside=True) for table in tables)
     return CommandResult(
         text=(text or "no runs of Tables 2-5 in the store\n") + f"written to {args.out}",
@@ -225,9 +227,10 @@ def figures_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandR
     """Draw Figures 5-8 from a store."""
     from vlm_case.analysis.figures import write_figures
 
+    out = output_folder(args.out, "figures folder")
     with ResultStore(args.store, read_only=True) as store:
         records = select_records(store, args.context)
-        figures = write_figures(store, records, args.out, config.vehicle.width_m)
+        figures = write_figures(store, records, out, config.vehicle.width_m)
     files = [str(p) for paths in figures.values() for p in paths]
     missing = [name for name, paths in figures.items() if not paths]
     text = "\n".join(files) + (f"\nno runs for: {', '.join(missing)}" if missing else "")

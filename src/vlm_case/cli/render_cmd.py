@@ -8,6 +8,7 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
+from vlm_case.outputs import new_file, write_file
 from vlm_case.user_files import load_yaml_mapping
 from vlm_case.validation import InvalidInputError, check_seeds, to_plain
 
@@ -53,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--size", type=image_size, default=(1280, 720), metavar="WxH")
     parser.add_argument("--seed", type=int, default=0, help="nuisance factors and roadside")
     parser.add_argument("--out", type=Path, required=True, metavar="PNG")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     add_json_flag(parser)
     parser.set_defaults(handler=render_command)
 
@@ -60,6 +62,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
     """Render the frame and write it."""
     check_seeds("--seed", (args.seed,))
+    out = new_file(args.out, "image", overwrite=args.overwrite)
     import numpy as np
     from PIL import Image
 
@@ -103,8 +106,7 @@ def render_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRe
             seed=args.seed,
         )
     elapsed = time.perf_counter() - start
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(frame.image).save(args.out)
+    write_file(out, lambda staged: Image.fromarray(frame.image).save(staged), "image")
     labels = labels_for(conditions)
     return CommandResult(
         text=f"wrote {args.out} ({width}x{height}, {town} {condition.condition_id} at "

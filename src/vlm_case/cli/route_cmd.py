@@ -7,6 +7,7 @@ from pathlib import Path
 
 from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
+from vlm_case.outputs import new_file, write_file
 from vlm_case.sim.route import RouteError
 from vlm_case.user_files import read_text_file
 
@@ -35,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("--length-m", type=finite_float, required=True)
     parser.add_argument("--out", type=Path, required=True, metavar="CSV")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     add_json_flag(parser)
     parser.set_defaults(handler=route_command)
 
@@ -45,11 +47,11 @@ def route_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandRes
     from vlm_case.sim.route import route_from_samples, write_route_csv
 
     del config
+    out = new_file(args.out, "route file", overwrite=args.overwrite)
     text = read_text_file(args.xodr, "OpenDRIVE file", RouteError)
     samples = opendrive_samples(text, args.xodr.stem, args.lanes, args.length_m)
     route = route_from_samples(args.out.stem, samples, run_up_m=0.0, extension_m=0.0)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_route_csv(samples, args.out)
+    write_file(out, lambda staged: write_route_csv(samples, staged), "route file")
     tightest = 1.0 / max(float(abs(route.curvature_1pm).max()), 1e-12)
     return CommandResult(
         text=f"wrote {args.out}: {route.length_m:.1f} m, tightest radius {tightest:.1f} m",

@@ -11,6 +11,7 @@ from vlm_case.cli.output import CommandResult, add_json_flag, finite_float
 from vlm_case.config import VlmCaseConfig
 from vlm_case.control.config import MPC_CONTROLLERS
 from vlm_case.control.mpc.config import SolverKind
+from vlm_case.outputs import new_file, output_path, write_file
 from vlm_case.scenarios.catalogue import paper_scenario
 from vlm_case.scenarios.paper import CONDITIONS
 from vlm_case.sim.route import TOWNS, load_route, load_route_csv
@@ -70,6 +71,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     plot.add_argument(
         "--out", type=Path, default=None, metavar="PNG", help="image path (default DIR/run.png)"
     )
+    plot.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     add_json_flag(plot)
     plot.set_defaults(handler=plot_command)
 
@@ -144,7 +146,10 @@ def plot_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResu
     from vlm_case.episode.storage import PLOT_FILE, read_run
 
     del config
+    if args.out is None:  # the run folder's own plot, drawn again
+        out = output_path(args.directory / PLOT_FILE, "plot")
+    else:
+        out = new_file(args.out, "plot", overwrite=args.overwrite)
     run = read_run(args.directory)
-    out = args.out if args.out is not None else args.directory / PLOT_FILE
-    plot_run(run, out)
+    write_file(out, lambda staged: plot_run(run, staged), "plot")
     return CommandResult(text=f"wrote {out}", data={"png": str(out)})

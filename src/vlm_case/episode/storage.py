@@ -40,8 +40,9 @@ from vlm_case.loop.log_schema import (
     RunLog,
 )
 from vlm_case.loop.outcome import Outcome
+from vlm_case.outputs import output_path
 from vlm_case.user_files import load_yaml_text
-from vlm_case.validation import ConfigError, json_safe
+from vlm_case.validation import ConfigError, InvalidInputError, json_safe
 
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
@@ -143,7 +144,10 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
         RunFileError: the target exists (and is not a run folder, or ``overwrite`` is off),
             is a file, lies under a file or is not writable.
     """
-    directory = Path(directory)
+    try:
+        directory = output_path(Path(directory), "run folder", replaced=True)
+    except InvalidInputError as error:
+        raise RunFileError(str(error)) from None
     if directory.exists():
         if not directory.is_dir():
             raise RunFileError(f"{directory}: exists and is not a folder")
