@@ -392,3 +392,103 @@ def test_render_route_and_plot_never_write_through_a_link_or_over_a_file(
         assert code == 2, argv
         assert named in err, (argv, err)
     assert snapshot(tmp_path) == before
+
+
+# Writes that fail (a full disk, a file-size limit): one line, exit 1, nothing half-written.
+
+
+def _full_disk(*_: object, **__: object) -> None:
+    raise OSError(28, "No space left on device")
+
+
+def test_a_store_write_that_fails_stops_the_sweep_in_one_line_and_keeps_the_store_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import vlm_case.experiments.store as store_module
+    from vlm_case.experiments.store import ResultStore
+
+    real = store_module._write_atomically
+    calls = {"n": 0}
+
+    def second_write_fails(path: Path, data: bytes) -> None:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            _full_disk()
+        real(path, data)
+
+    monkeypatch.setattr(store_module, "_write_atomically", second_write_fails)
+    scenarios = _scenario_file(tmp_path / "s.yaml")
+    argv = [str(a) for a in _sweep(scenarios, tmp_path / "store")]
+    argv[argv.index("--seeds") + 1 : argv.index("--seeds") + 2] = ["0", "1", "2"]
+    argv[argv.index("--controllers") + 1] = "pure-pursuit"
+    code, err = _in_process(capsys, [*argv, "--workers", "1"])
+    assert code == 1
+    assert "cannot be written (No space left on device)" in err
+    assert "the store holds every run stored before it, whole" in err
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        assert len(store) == 1
+        assert store.lost_keys() == set()
+        assert not store.orphan_logs()
+    monkeypatch.setattr(store_module, "_write_atomically", real)
+    _in_process_ok(capsys, [*argv, "--workers", "1"])
+    with ResultStore(tmp_path / "store", read_only=True) as store:
+        assert len(store) == 3
+
+
+def _in_process_ok(capsys: pytest.CaptureFixture[str], argv: list[str]) -> tuple[int, str]:
+    from vlm_case.cli.main import main
+
+    code = main(argv)
+    assert code == 0, capsys.readouterr().err
+    return code, capsys.readouterr().err
+
+
+def test_a_run_folder_that_cannot_be_written_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import vlm_case.episode.storage as storage
+
+    real = storage.write_run_files
+
+    def fails_midway(result: object, folder: Path) -> None:
+        real(result, folder)  # type: ignore[arg-type]
+        _full_disk()
+
+    monkeypatch.setattr(storage, "write_run_files", fails_midway)
+    before = snapshot(tmp_path)
+    code, err = _in_process(
+        capsys, [str(a) for a in _run_n1(tmp_path / "run", "--speed-kph", "30")]
+    )
+    assert code == 1
+    assert "run: cannot be written (No space left on device); nothing was written there" in err
+    assert snapshot(tmp_path) == before  # no run folder, no staging folder
+
+
+def test_a_dataset_frame_that_cannot_be_written_is_one_line(
+    tmp_path: Path, renderer: object
+) -> None:
+    """A real failure, in the render workers: a file-size limit (RLIMIT_FSIZE) that the
+    images exceed and the small files do not."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    del renderer
+
+    def limit_file_size() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write then fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (8_000, 8_000))
+
+    out = tmp_path / "data"
+    command = [sys.executable, "-m", "vlm_case", "dataset", "render", "--n", "4"]
+    command += ["--size", "320x180", "--workers", "1", "--out", str(out), "--quiet"]
+    done = subprocess.run(
+        command, capture_output=True, text=True, timeout=300, preexec_fn=limit_file_size
+    )
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert len(lines) == 1, done.stderr[-2000:]
+    assert "cannot be written (File too large)" in lines[0]
+    assert "rerun to resume" in lines[0]
+    assert not [p for p in (out / "images").iterdir() if p.name.startswith(".")]

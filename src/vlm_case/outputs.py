@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vlm_case.user_files import shown_path
-from vlm_case.validation import InvalidInputError
+from vlm_case.validation import InvalidInputError, write_failure
 
 NAME_MAX_BYTES = 200
 """The longest file or folder name written (file systems allow 255 bytes; a staged write
@@ -118,7 +118,8 @@ def write_file(path: Path, write: Callable[[Path], object], what: str = "file") 
     left as it was.
 
     Raises:
-        InvalidInputError: the folder cannot be written (full, read-only, gone).
+        InvalidInputError: the folder cannot be made.
+        WriteFaultError: the file cannot be written (a full disk, a read-only folder).
     """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -132,8 +133,7 @@ def write_file(path: Path, write: Callable[[Path], object], what: str = "file") 
         write(staged)
         os.replace(staged, path)
     except OSError as error:
-        reason = error.strerror or type(error).__name__
-        raise InvalidInputError(f"{shown_path(path)}: cannot write the {what} ({reason})") from None
+        raise write_failure(shown_path(path), error, f"no {what} was written there") from None
     finally:
         with contextlib.suppress(OSError):
             staged.unlink()

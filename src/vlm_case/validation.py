@@ -36,6 +36,17 @@ class UnavailableError(RuntimeError):
     """A facility the request needs is missing on this machine (e.g. an OpenGL context)."""
 
 
+class WriteFaultError(RuntimeError):
+    """What the tool writes could not be written (a full disk, a read-only folder, a folder
+    gone): a fault of the machine, not of the input. The message says what was kept."""
+
+
+def write_failure(what: str, error: OSError, kept: str) -> WriteFaultError:
+    """A :class:`WriteFaultError` for ``error`` while writing ``what``, saying what was kept."""
+    reason = error.strerror or type(error).__name__
+    return WriteFaultError(f"{what}: cannot be written ({reason}); {kept}")
+
+
 _BRIEF = reprlib.Repr()
 _BRIEF.maxlevel, _BRIEF.maxlist, _BRIEF.maxtuple, _BRIEF.maxdict = 2, 4, 4, 4
 _BRIEF.maxstring, _BRIEF.maxlong, _BRIEF.maxother = 60, 40, 60

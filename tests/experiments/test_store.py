@@ -264,3 +264,102 @@ def test_a_resume_runs_again_what_lost_its_log(
         assert now.equals(pq.read_table(pa.BufferReader(original[key]))["s_m"])
     last = run_sweep(plan, store_path, workers=1, progress=False)
     assert (last.skipped, last.executed, last.repaired) == (2, 0, 0)
+
+
+def _damaged(root: Path, record: RunRecord, how: str) -> Path:
+    """A store damaged in one way: its database emptied, garbled or cut in half, or one run's
+    summary replaced by an empty or a non-JSON one."""
+    store = root / "store"
+    with ResultStore(store) as opened:
+        opened.add(record)
+    database = store / DB_FILE
+    if how == "zero-byte":
+        database.write_bytes(b"")
+    elif how == "garbage":
+        database.write_bytes(b"not a database " * 4096)
+    elif how == "truncated":
+        data = database.read_bytes()
+        database.write_bytes(data[: len(data) // 2])
+    else:
+        summary = "{}" if how == "empty-summary" else "{not json"
+        with duckdb.connect(str(database)) as db:
+            db.execute("UPDATE runs SET summary = ?", [summary])
+    return store
+
+
+@pytest.mark.parametrize(
+    ("how", "named"),
+    [
+        ("zero-byte", "store.duckdb: empty (0 bytes); not a vlm-case store"),
+        ("garbage", "store.duckdb: not a DuckDB database; not a vlm-case store"),
+        ("truncated", "store.duckdb: damaged"),
+        ("empty-summary", "its summary lacks scenario_id"),
+        ("non-json-summary", "its summary is not a JSON object"),
+    ],
+)
+def test_a_damaged_store_is_one_line_saying_what_is_wrong(
+    tmp_path: Path, record: RunRecord, capsys: pytest.CaptureFixture[str], how: str, named: str
+) -> None:
+    from vlm_case.cli.main import main
+
+    store = _damaged(tmp_path, record, how)
+    before = {path.name: path.read_bytes() for path in store.rglob("*") if path.is_file()}
+    code = main(["experiment", "tables", "--store", str(store), "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert named in err
+    assert "another process" not in err
+    assert str(store) in err
+    if how.endswith("summary"):
+        assert record.key in err
+    after = {path.name: path.read_bytes() for path in store.rglob("*") if path.is_file()}
+    assert after == before  # reading a store changes nothing in it
+
+
+def _pool_workers(parent: int) -> list[int]:
+    """The pool workers (spawned children) of process ``parent``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            status = (entry / "status").read_text()
+            command = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        ppid = next(line.split()[1] for line in status.splitlines() if line.startswith("PPid:"))
+        if int(ppid) == parent and b"spawn_main" in command:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
+def test_a_worker_killed_mid_sweep_costs_its_runs_a_retry_not_the_sweep(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    store = tmp_path / "store"
+    command = _sweep_command(scenario_file, store)
+    command[command.index("--workers") + 1] = "2"
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120.0
+    killed = None
+    while time.monotonic() < deadline and process.poll() is None and killed is None:
+        logs = store / LOGS_DIR
+        workers = _pool_workers(process.pid)
+        if logs.is_dir() and len(list(logs.glob("*.parquet"))) >= 2 and workers:
+            killed = workers[0]
+            os.kill(killed, signal.SIGKILL)  # as the OOM killer would
+        time.sleep(0.05)
+    assert killed is not None, "the sweep finished before a worker could be killed"
+    out, err = process.communicate(timeout=300)
+    assert process.returncode == 0, err[-2000:]
+    assert "a worker died" in err
+    assert "Traceback" not in err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert (report["planned"], report["executed"], report["errors"]) == (12, 12, [])
+    with ResultStore(store, read_only=True) as opened:
+        keys = [run["key"] for run in opened.records()]
+        assert len(keys) == len(set(keys)) == 12  # nothing lost, nothing twice
+        assert not opened.orphan_logs()
+        assert opened.lost_keys() == set()

@@ -31,9 +31,17 @@ from vlm_case.cli import (
 from vlm_case.cli.output import CommandResult, add_json_flag, emit
 from vlm_case.config import VlmCaseConfig, dump_config, load_config
 from vlm_case.context.parser import ContextParseError
-from vlm_case.validation import ConfigError, InvalidInputError, UnavailableError, to_plain
+from vlm_case.user_files import shown_path
+from vlm_case.validation import (
+    ConfigError,
+    InvalidInputError,
+    UnavailableError,
+    WriteFaultError,
+    to_plain,
+)
 
 EXIT_BAD_INPUT = 2
+EXIT_FAULT = 1
 
 
 def _config_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
@@ -88,6 +96,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, InvalidInputError, ValueError, UnavailableError) as error:
         print(f"vlm-case: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except WriteFaultError as error:
+        print(f"vlm-case: error: {error}", file=sys.stderr)
+        return EXIT_FAULT
+    except OSError as error:  # a fault of the machine no layer foresaw: one line still
+        where = f"{shown_path(error.filename)}: " if error.filename else ""
+        print(f"vlm-case: error: {where}{error.strerror or error}", file=sys.stderr)
+        return EXIT_FAULT
     try:
         emit(result, as_json=bool(getattr(args, "json", False)))
         sys.stdout.flush()

@@ -33,7 +33,7 @@ from vlm_case.dataset.images import image_problems
 from vlm_case.dataset.plan import FramePlan, plan_dataset, town_route
 from vlm_case.dataset.records import record_for, write_split
 from vlm_case.sim.camera.renderer import Renderer
-from vlm_case.validation import InvalidInputError, json_safe
+from vlm_case.validation import InvalidInputError, json_safe, write_failure
 from vlm_case.workers import exit_with_parent
 
 MANIFEST = "dataset.json"
@@ -233,8 +233,17 @@ def render_dataset(
             initializer=_start_worker,
             initargs=(width, height, os.getpid()),
         ) as pool:
-            for _ in pool.map(_render_frame, missing, [str(directory)] * len(missing), chunksize=8):
-                bar.step()
+            try:
+                for _ in pool.map(
+                    _render_frame, missing, [str(directory)] * len(missing), chunksize=8
+                ):
+                    bar.step()
+            except OSError as error:
+                raise write_failure(
+                    str(directory),
+                    error,
+                    "the frames written before are whole; rerun to resume",
+                ) from None
     by_split: dict[str, list[dict[str, str]]] = {split.value: [] for split in SPLIT_SHARES}
     for frame in frames:
         by_split[frame.split.value].append(record_for(frame.image_name, frame.context))

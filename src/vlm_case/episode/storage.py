@@ -42,7 +42,7 @@ from vlm_case.loop.log_schema import (
 from vlm_case.loop.outcome import Outcome
 from vlm_case.outputs import output_path
 from vlm_case.user_files import load_yaml_text
-from vlm_case.validation import ConfigError, InvalidInputError, json_safe
+from vlm_case.validation import ConfigError, InvalidInputError, json_safe, write_failure
 
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
@@ -174,13 +174,22 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
         yield staging
         if directory.exists():
             _check_replaceable(directory, " (it changed while the run ran; the run is not kept)")
+    except OSError as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise write_failure(str(directory), error, "nothing was written there") from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
     replaced = parent / f".{directory.name}.replaced-{os.getpid()}"
-    if directory.exists():
-        os.replace(directory, replaced)
-    os.replace(staging, directory)
+    try:
+        if directory.exists():
+            os.replace(directory, replaced)
+        os.replace(staging, directory)
+    except OSError as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        if replaced.exists() and not directory.exists():
+            os.replace(replaced, directory)
+        raise write_failure(str(directory), error, "it is as it was") from None
     remove_owned(replaced, RUN_FOLDER)
 
 

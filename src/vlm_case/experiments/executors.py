@@ -16,12 +16,15 @@ process, :func:`vlm_case.control.mpc.problem.shared_problem`).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import enum
+import logging
 import multiprocessing
 import os
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from vlm_case.experiments.runs import RunFailure, RunRecord, RunSpec, execute_run
@@ -53,33 +56,84 @@ def _one_thread_children() -> Iterator[None]:
             os.environ.pop("OMP_NUM_THREADS", None)
 
 
+WORKER_DEATHS_ALLOWED = 2
+"""How often a run may be in flight in a worker that died (killed, out of memory) and be run
+again in a fresh one; a third time it is reported as a failure, not run again."""
+
+_log = logging.getLogger("vlm_case")
+
+
 def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
-    """Execute ``runs`` on ``workers`` local processes (in this one when ``workers`` is 1)."""
+    """Execute ``runs`` on ``workers`` local processes (in this one when ``workers`` is 1).
+
+    A worker that dies (``kill -9``, the OOM killer) breaks its pool: the runs that were in
+    flight are run again in a fresh pool, each at most :data:`WORKER_DEATHS_ALLOWED` times
+    (with one run per worker in flight, they are the only ones the death can have touched),
+    and the sweep goes on.
+    """
     if workers == 1 or len(runs) <= 1:
         for spec in runs:
             yield spec, execute_run(spec)
         return
+    queue = collections.deque(runs)
+    deaths: collections.Counter[str] = collections.Counter()
+    while queue:
+        lost = yield from _run_pool(queue, min(workers, len(queue)))
+        if lost:
+            _log.warning(
+                "vlm-case: a worker died with %d run(s) in flight; they run again in a fresh "
+                "worker",
+                len(lost),
+            )
+        for spec in reversed(lost):
+            deaths[spec.key] += 1
+            if deaths[spec.key] > WORKER_DEATHS_ALLOWED:
+                detail = f"its worker died {deaths[spec.key]} times while it ran"
+                yield spec, RunFailure(spec.key, "worker died (killed, or out of memory?)", detail)
+            else:
+                queue.appendleft(spec)
+
+
+def _run_pool(
+    queue: collections.deque[RunSpec], size: int
+) -> Generator[Outcome, None, list[RunSpec]]:
+    """Run ``queue`` on one pool of ``size`` spawned workers, one run in flight per worker,
+    yielding each result; the runs in flight when a worker died (the pool is then broken),
+    none if the queue was emptied."""
     context = multiprocessing.get_context("spawn")
     with (
         _one_thread_children(),
         ProcessPoolExecutor(
-            max_workers=min(workers, len(runs)),
+            max_workers=size,
             mp_context=context,
             initializer=exit_with_parent,
             initargs=(os.getpid(),),
         ) as pool,
     ):
-        pending: dict[Future[RunRecord | RunFailure], RunSpec] = {
-            pool.submit(execute_run, spec): spec for spec in runs
-        }
+        pending: dict[Future[RunRecord | RunFailure], RunSpec] = {}
         try:
-            while pending:
+            while queue or pending:
+                while queue and len(pending) < size:
+                    spec = queue.popleft()
+                    pending[pool.submit(execute_run, spec)] = spec
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    yield pending.pop(future), future.result()
+                lost = []
+                for future in done:  # the runs that finished are kept, even in a break
+                    spec = pending.pop(future)
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        lost.append(spec)
+                        continue
+                    yield spec, result
+                if lost:
+                    lost += pending.values()
+                    pending.clear()
+                    return lost
         finally:
             for future in pending:
                 future.cancel()
+    return []
 
 
 def _ray() -> Any:

@@ -39,7 +39,7 @@ from typing import Any
 from vlm_case import __version__
 from vlm_case.experiments.runs import RunRecord
 from vlm_case.loop.log_schema import RunLog
-from vlm_case.validation import ConfigError
+from vlm_case.validation import ConfigError, write_failure
 
 STORE_SCHEMA_VERSION = 2
 """Version of the store's layout and tables (2 added the ``sweeps`` table)."""
@@ -98,6 +98,55 @@ def _duckdb() -> Any:
     return duckdb
 
 
+class _Database:
+    """A DuckDB connection whose every failure is a :class:`StoreError` naming the file."""
+
+    def __init__(self, connection: Any, path: Path) -> None:
+        self._connection = connection
+        self._path = path
+
+    def _failed(self, error: Exception) -> StoreError:
+        text = " ".join(str(error).split())[:200]
+        if "Could not read" in text or "orrupt" in text or "checksum" in text:
+            return StoreError(
+                f"{self._path}: damaged ({text}); restore it from a copy or sweep into a new store"
+            )
+        return StoreError(f"{self._path}: {text}")
+
+    def execute(self, sql: str, parameters: list[Any] | None = None) -> list[Any]:
+        """Run one statement; its rows (fetched here, so a failure while reading is caught)."""
+        duckdb = _duckdb()
+        try:
+            cursor = (
+                self._connection.execute(sql, parameters)
+                if parameters
+                else (self._connection.execute(sql))
+            )
+            return list(cursor.fetchall()) if cursor.description else []
+        except duckdb.Error as error:
+            raise self._failed(error) from None
+
+    def named_rows(self, sql: str) -> list[dict[str, Any]]:
+        """The rows of a query as mappings of column name to value."""
+        duckdb = _duckdb()
+        try:
+            cursor = self._connection.execute(sql)
+            names = [column[0] for column in cursor.description]
+            return [dict(zip(names, row, strict=True)) for row in cursor.fetchall()]
+        except duckdb.Error as error:
+            raise self._failed(error) from None
+
+    def executemany(self, sql: str, rows: list[list[Any]]) -> None:
+        duckdb = _duckdb()
+        try:
+            self._connection.executemany(sql, rows)
+        except duckdb.Error as error:
+            raise self._failed(error) from None
+
+    def close(self) -> None:
+        self._connection.close()
+
+
 class ResultStore:
     """A store folder (see module docstring); use as a context manager, or call :meth:`close`.
 
@@ -130,14 +179,9 @@ class ResultStore:
         except OSError as error:
             raise StoreError(f"{self.path}: cannot create the store ({error.strerror})") from None
         try:
-            self._db = duckdb.connect(str(database), read_only=read_only)
-        except duckdb.IOException as error:
-            raise StoreError(
-                f"{database}: cannot be opened ({str(error).splitlines()[0]}); another "
-                "process may be writing it"
-            ) from None
+            self._db = _Database(duckdb.connect(str(database), read_only=read_only), database)
         except duckdb.Error as error:
-            raise StoreError(f"{database}: not a DuckDB database ({error})") from None
+            raise StoreError(f"{database}: {_open_failure(database, error)}") from None
         try:
             self._check_or_create(read_only)
         except BaseException:
@@ -150,10 +194,7 @@ class ResultStore:
 
     def _check_or_create(self, read_only: bool) -> None:
         tables = {
-            row[0]
-            for row in self._db.execute(
-                "SELECT table_name FROM information_schema.tables"
-            ).fetchall()
+            row[0] for row in self._db.execute("SELECT table_name FROM information_schema.tables")
         }
         if not tables and not read_only:
             columns = ", ".join(f"{name} {kind}" for name, kind in _COLUMNS)
@@ -169,7 +210,7 @@ class ResultStore:
             return
         if not {"meta", "runs"} <= tables:
             raise StoreError(f"{self.path / DB_FILE}: not a vlm-case store (no runs/meta tables)")
-        meta = dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+        meta = dict(self._db.execute("SELECT name, value FROM meta"))
         version = meta.get("schema_version", "")
         if version.isdigit() and int(version) in MIGRATIONS and not read_only:
             self._migrate(int(version))
@@ -209,15 +250,15 @@ class ResultStore:
 
     def keys(self) -> set[str]:
         """The keys of every stored run."""
-        return {row[0] for row in self._db.execute("SELECT key FROM runs").fetchall()}
+        return {row[0] for row in self._db.execute("SELECT key FROM runs")}
 
     def __len__(self) -> int:
-        return int(self._db.execute("SELECT count(*) FROM runs").fetchone()[0])
+        return int(self._db.execute("SELECT count(*) FROM runs")[0][0])
 
     def lost_keys(self, keys: set[str] | None = None) -> set[str]:
         """The stored runs (of ``keys``, or all) whose log file is missing, unreadable or not
         the one recorded: what a resume must run again rather than trust."""
-        rows = self._db.execute("SELECT key, log_sha256 FROM runs").fetchall()
+        rows = self._db.execute("SELECT key, log_sha256 FROM runs")
         lost = set()
         for key, digest in rows:
             if keys is not None and key not in keys:
@@ -239,11 +280,18 @@ class ResultStore:
             replace: replace a stored record of the same key (one whose log was lost), the
                 old row deleted and the new one inserted in one transaction.
         """
-        exists = self._db.execute("SELECT 1 FROM runs WHERE key = ?", [record.key]).fetchone()
+        exists = self._db.execute("SELECT 1 FROM runs WHERE key = ?", [record.key])
         if exists and not replace:
             return False
         digest = hashlib.sha256(record.log_parquet).hexdigest()
-        _write_atomically(self._logs / f"{record.key}.parquet", record.log_parquet)
+        try:
+            _write_atomically(self._logs / f"{record.key}.parquet", record.log_parquet)
+        except OSError as error:
+            raise write_failure(
+                f"{self.path}: run {record.key}",
+                error,
+                "the store holds every run stored before it, whole; rerun to go on",
+            ) from None
         s = record.summary
         row = [
             record.key,
@@ -294,9 +342,7 @@ class ResultStore:
 
     def sweeps(self) -> list[dict[str, Any]]:
         """The sweeps that wrote this store, oldest first."""
-        cursor = self._db.execute("SELECT * FROM sweeps ORDER BY started_at")
-        names = [column[0] for column in cursor.description]
-        return [dict(zip(names, row, strict=True)) for row in cursor.fetchall()]
+        return self._db.named_rows("SELECT * FROM sweeps ORDER BY started_at")
 
     def records(self, keys: set[str] | None = None) -> list[dict[str, Any]]:
         """Stored runs' summaries (each with its ``key`` and ``timings``), in key order.
@@ -304,20 +350,40 @@ class ResultStore:
         Args:
             keys: only these runs (all when None).
         """
-        rows = self._db.execute("SELECT key, summary, timings FROM runs ORDER BY key").fetchall()
+        rows = self._db.execute("SELECT key, summary, timings FROM runs ORDER BY key")
         out = []
         for key, summary, timings in rows:
             if keys is not None and key not in keys:
                 continue
-            record = json.loads(summary)
+            record = self._stored_json(key, "summary", summary)
+            missing = [name for name in SUMMARY_KEYS if name not in record]
+            if missing:
+                raise StoreError(
+                    f"{self.path}: run {key}: its summary lacks {', '.join(missing[:5])} "
+                    "(a damaged store: restore it from a copy or sweep into a new store)"
+                )
             record["key"] = key
-            record["timings"] = json.loads(timings)
+            record["timings"] = self._stored_json(key, "timings", timings)
             out.append(record)
         return out
 
+    def _stored_json(self, key: str, what: str, text: str) -> dict[str, Any]:
+        """A stored JSON object of run ``key``, or a StoreError naming the store and run."""
+        try:
+            value = json.loads(text)
+        except (TypeError, ValueError, RecursionError):
+            value = None
+        if not isinstance(value, dict):
+            raise StoreError(
+                f"{self.path}: run {key}: its {what} is not a JSON object (a damaged store: "
+                "restore it from a copy or sweep into a new store)"
+            )
+        return value
+
     def config_yaml(self, key: str) -> str:
         """The resolved configuration a stored run used."""
-        row = self._db.execute("SELECT config_yaml FROM runs WHERE key = ?", [key]).fetchone()
+        rows = self._db.execute("SELECT config_yaml FROM runs WHERE key = ?", [key])
+        row = rows[0] if rows else None
         if row is None:
             raise StoreError(f"{self.path}: no run {key}")
         return str(row[0])
@@ -333,7 +399,8 @@ class ResultStore:
 
         from vlm_case.episode.storage import RunFileError, table_log
 
-        row = self._db.execute("SELECT log_sha256 FROM runs WHERE key = ?", [key]).fetchone()
+        rows = self._db.execute("SELECT log_sha256 FROM runs WHERE key = ?", [key])
+        row = rows[0] if rows else None
         if row is None:
             raise StoreError(f"{self.path}: no run {key}")
         path = self._logs / f"{key}.parquet"
@@ -352,6 +419,42 @@ class ResultStore:
         """Log files without a record (left by a process killed between the two writes)."""
         keys = self.keys()
         return sorted(p for p in self._logs.glob("*.parquet") if p.stem not in keys)
+
+
+SUMMARY_KEYS = (
+    "scenario_id",
+    "group",
+    "condition",
+    "town",
+    "swept_speed_kph",
+    "controller",
+    "solver",
+    "context_backend",
+    "seed",
+    "outcome",
+    "paper_outcome",
+    "distance_m",
+    "vlm_case_version",
+    "results_version",
+)
+"""What every stored summary holds (the row's columns are drawn from them)."""
+
+
+def _open_failure(database: Path, error: Exception) -> str:
+    """Why DuckDB could not open ``database``, said plainly."""
+    text = " ".join(str(error).split())
+    if "lock" in text.lower():
+        return f"another process is writing it ({text[:200]})"
+    if "not a valid DuckDB database" in text:
+        try:
+            size = database.stat().st_size
+        except OSError:
+            size = -1
+        what = "empty (0 bytes)" if size == 0 else "not a DuckDB database"
+        return f"{what}; not a vlm-case store: restore it from a copy or sweep into a new store"
+    if "permission" in text.lower() or "read-only" in text.lower():
+        return f"cannot be opened for writing ({text[:200]}); open it read-only or copy it"
+    return f"cannot be opened ({text[:200]})"
 
 
 def _write_atomically(path: Path, data: bytes) -> None:
