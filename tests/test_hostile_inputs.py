@@ -185,7 +185,7 @@ def test_a_two_gigabyte_sparse_file_is_refused_before_reading(tmp_path: Path, ro
             "nested deeper",
         ),
         ("envelope:\n  standstill_gap_m: " + "9" * 400 + "\n", "too large for a number"),
-        ("envelope:\n  standstill_gap_m: " + "9" * 5000 + "\n", "a value YAML cannot read"),
+        ("envelope:\n  standstill_gap_m: " + "9" * 5000 + "\n", "line 2: Exceeds the limit"),
         ("a: &a [*a]\n", "refers to itself"),
     ],
     ids=["list-key", "mapping-key", "deep-50000", "deep-65", "400-digits", "5000-digits", "loop"],

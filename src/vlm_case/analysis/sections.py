@@ -11,6 +11,11 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from vlm_case.user_files import read_text_file
+
+REPORT_MAX_BYTES = 16 << 20
+"""The largest REPORT.md a study adds its section to (the full reproduction's is 80 kB)."""
+
 
 def _markers(name: str) -> tuple[str, str]:
     return f"<!-- study:{name} -->", f"<!-- /study:{name} -->"
@@ -24,7 +29,7 @@ def write_section(report: Path, name: str, body: str) -> Path:
     """
     start, end = _markers(name)
     block = f"{start}\n{body.rstrip()}\n{end}\n"
-    text = report.read_text(encoding="utf-8") if report.exists() else ""
+    text = read_text_file(report, "report", max_bytes=REPORT_MAX_BYTES) if report.exists() else ""
     pattern = re.compile(re.escape(start) + r".*?" + re.escape(end) + r"\n?", re.DOTALL)
     if pattern.search(text):
         text = pattern.sub(lambda _: block, text, count=1)
@@ -40,7 +45,7 @@ def study_sections(report: Path) -> list[str]:
     """Every study section ``report`` holds, markers included, in order (none if absent)."""
     if not report.exists():
         return []
-    text = report.read_text(encoding="utf-8")
+    text = read_text_file(report, "report", max_bytes=REPORT_MAX_BYTES)
     return [
         match.group(0).rstrip("\n")
         for match in re.finditer(

@@ -33,6 +33,7 @@ from vlm_case.dataset.images import image_problems
 from vlm_case.dataset.plan import FramePlan, plan_dataset, town_route
 from vlm_case.dataset.records import record_for, write_split
 from vlm_case.sim.camera.renderer import Renderer
+from vlm_case.user_files import read_text_file
 from vlm_case.validation import InvalidInputError, json_safe, write_failure
 from vlm_case.workers import exit_with_parent
 
@@ -135,9 +136,10 @@ def read_manifest(directory: Path) -> dict[str, Any] | None:
     path = directory / MANIFEST
     if not path.exists():
         return None
+    text = read_text_file(path, "dataset manifest", InvalidInputError, max_bytes=1 << 20)
     try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        manifest = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as error:
         raise InvalidInputError(f"{path}: unreadable manifest ({error})") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise InvalidInputError(f"{path}: not a {FORMAT} manifest")

@@ -41,7 +41,7 @@ from vlm_case.loop.log_schema import (
 )
 from vlm_case.loop.outcome import Outcome
 from vlm_case.outputs import output_path
-from vlm_case.user_files import load_yaml_text
+from vlm_case.user_files import load_yaml_text, read_text_file, read_user_bytes
 from vlm_case.validation import ConfigError, InvalidInputError, json_safe, write_failure
 
 LOG_FILE = "log.parquet"
@@ -222,10 +222,13 @@ def write_run(result: EpisodeResult, directory: Path, *, overwrite: bool = False
 
 
 def _read_summary(path: Path) -> dict[str, Any]:
+    text = read_text_file(path, "run summary", RunFileError, max_bytes=MARKER_MAX_BYTES)
     try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        summary = json.loads(text)
+    except json.JSONDecodeError as error:
         raise RunFileError(f"{path}: not valid JSON ({error})") from None
+    except RecursionError:
+        raise RunFileError(f"{path}: nested too deeply to be a run summary") from None
     if not isinstance(summary, dict):
         raise RunFileError(f"{path}: expected a JSON object")
     missing_keys = [key for key in SUMMARY_KEYS if key not in summary]
@@ -247,9 +250,15 @@ def log_table(log: RunLog, run_id: str) -> pa.Table:
     )
 
 
+LOG_MAX_BYTES = 256 << 20
+"""The largest run log read (a run of the paper's is about 0.3 MB; the longest run a speed
+above the minimum allows, a few tens of MB)."""
+
+
 def _read_log(path: Path, run_id: str) -> RunLog:
+    data = read_user_bytes(path, "run log", RunFileError, max_bytes=LOG_MAX_BYTES)
     try:
-        table = pq.read_table(path)
+        table = pq.read_table(pa.BufferReader(data))
     except (pa.ArrowInvalid, OSError) as error:
         raise RunFileError(f"{path}: not a Parquet file ({error})") from None
     return table_log(table, path, run_id, f"{path.parent / SUMMARY_FILE}")
@@ -300,7 +309,9 @@ def read_run(directory: Path) -> StoredRun:
             raise RunFileError(f"{directory}: no {name} (is this a vlm-case run folder?)")
     summary = _read_summary(directory / SUMMARY_FILE)
     log = _read_log(directory / LOG_FILE, str(summary["run_id"]))
-    config_bytes = (directory / CONFIG_FILE).read_bytes()
+    config_bytes = read_user_bytes(
+        directory / CONFIG_FILE, "run configuration", RunFileError, max_bytes=MARKER_MAX_BYTES
+    )
     if hashlib.sha256(config_bytes).hexdigest() != summary.get("config_sha256"):
         raise RunFileError(
             f"{directory / CONFIG_FILE}: is not the configuration of this run "

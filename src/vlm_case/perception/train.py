@@ -38,14 +38,16 @@ from vlm_case.context.backends.classifier_net import (
 )
 from vlm_case.perception.config import ClassifierTrainingConfig
 from vlm_case.perception.frames import FrameSet, load_frames
+from vlm_case.user_files import read_text_file
 from vlm_case.validation import UnavailableError
 
 
 def _manifest(data: Path) -> dict[str, Any] | None:
     """The dataset folder's ``dataset.json`` (how its frames were rendered), if it has one."""
     try:
-        manifest = json.loads((Path(data) / "dataset.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        text = read_text_file(Path(data) / "dataset.json", "dataset manifest", max_bytes=1 << 20)
+        manifest = json.loads(text)
+    except (ValueError, RecursionError):  # ConfigError is a ValueError: unreadable, too big
         return None
     return manifest if isinstance(manifest, dict) else None
 
