@@ -446,21 +446,21 @@ def _in_process_ok(capsys: pytest.CaptureFixture[str], argv: list[str]) -> tuple
 def test_a_run_folder_that_cannot_be_written_leaves_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import vlm_case.episode.storage as storage
+    """The disk fills while the run's files are written (its log is already there)."""
+    real = Path.write_text
 
-    real = storage.write_run_files
+    def summary_fails(self: Path, *args: object, **kwargs: object) -> int:
+        if self.name == "summary.json":
+            _full_disk()
+        return real(self, *args, **kwargs)  # type: ignore[arg-type]
 
-    def fails_midway(result: object, folder: Path) -> None:
-        real(result, folder)  # type: ignore[arg-type]
-        _full_disk()
-
-    monkeypatch.setattr(storage, "write_run_files", fails_midway)
+    monkeypatch.setattr(Path, "write_text", summary_fails)
     before = snapshot(tmp_path)
-    code, err = _in_process(
-        capsys, [str(a) for a in _run_n1(tmp_path / "run", "--speed-kph", "30")]
-    )
+    argv = [str(a) for a in _run_n1(tmp_path / "run", "--speed-kph", "30")]
+    code, err = _in_process(capsys, argv)
     assert code == 1
-    assert "run: cannot be written (No space left on device); nothing was written there" in err
+    assert "run: its files: cannot be written (No space left on device)" in err
+    assert "nothing was written there" in err
     assert snapshot(tmp_path) == before  # no run folder, no staging folder
 
 

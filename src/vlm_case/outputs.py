@@ -1,12 +1,13 @@
 """Where a command writes: output paths checked before any work, files written whole.
 
 A command that writes a file or a folder names it with ``--out``. Before anything runs, the
-path is checked (:func:`output_path`): it must name something of its own (not ``/``, not the
-working folder or one that holds it), its name must leave room for the sibling a write
-stages through, every parent must be a folder, and the path must not be a symbolic link (a
-link is never written through: its target could be anyone's file). A file is then written
-beside its final name and renamed over it (:func:`write_file`), so a reader never sees half
-of it, and a failed write leaves nothing behind.
+path is checked (:func:`output_path`): it must name something of its own (not ``/``; a
+folder replaced whole, not the working folder or one that holds it), its name must leave
+room for the sibling a write stages through, every parent must be a folder, and the path
+must not be a symbolic link (a link is never written through: its target could be anyone's
+file). A file is then written beside its final name and renamed over it
+(:func:`write_file`), so a reader never sees half of it, and a failed write leaves nothing
+behind.
 """
 
 from __future__ import annotations

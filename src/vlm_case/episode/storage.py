@@ -42,7 +42,13 @@ from vlm_case.loop.log_schema import (
 from vlm_case.loop.outcome import Outcome
 from vlm_case.outputs import output_path
 from vlm_case.user_files import load_yaml_text, read_text_file, read_user_bytes
-from vlm_case.validation import ConfigError, InvalidInputError, json_safe, write_failure
+from vlm_case.validation import (
+    ConfigError,
+    InvalidInputError,
+    WriteFaultError,
+    json_safe,
+    write_failure,
+)
 
 LOG_FILE = "log.parquet"
 SUMMARY_FILE = "summary.json"
@@ -174,9 +180,9 @@ def run_directory(directory: Path, *, overwrite: bool = False) -> Iterator[Path]
         yield staging
         if directory.exists():
             _check_replaceable(directory, " (it changed while the run ran; the run is not kept)")
-    except OSError as error:
+    except WriteFaultError as error:
         shutil.rmtree(staging, ignore_errors=True)
-        raise write_failure(str(directory), error, "nothing was written there") from None
+        raise WriteFaultError(f"{directory}: {error}") from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -200,18 +206,25 @@ def _check_replaceable(directory: Path, why: str = "") -> None:
 
 
 def write_run_files(result: EpisodeResult, folder: Path) -> None:
-    """Write a run's log, summary and resolved configuration into ``folder`` (a staging one)."""
+    """Write a run's log, summary and resolved configuration into ``folder`` (a staging one).
+
+    Raises:
+        WriteFaultError: a file could not be written (a full disk, a read-only folder).
+    """
     run_id = uuid.uuid4().hex
     config_text = dump_config(result.config)
-    pq.write_table(log_table(result.log, run_id), folder / LOG_FILE)
-    (folder / CONFIG_FILE).write_text(config_text, encoding="utf-8")
     summary = {
         **result.summary(),
         "run_id": run_id,
         "config_sha256": hashlib.sha256(config_text.encode()).hexdigest(),
     }
     text = json.dumps(json_safe(summary), indent=2, allow_nan=False)
-    (folder / SUMMARY_FILE).write_text(text + "\n", encoding="utf-8")
+    try:
+        pq.write_table(log_table(result.log, run_id), folder / LOG_FILE)
+        (folder / CONFIG_FILE).write_text(config_text, encoding="utf-8")
+        (folder / SUMMARY_FILE).write_text(text + "\n", encoding="utf-8")
+    except OSError as error:
+        raise write_failure("its files", error, "nothing was written there") from None
 
 
 def write_run(result: EpisodeResult, directory: Path, *, overwrite: bool = False) -> Path:
