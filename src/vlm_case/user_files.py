@@ -47,10 +47,10 @@ _KINDS = (
 )
 
 
-def shown_path(path: str | os.PathLike[str]) -> str:
+def shown_path(path: str | bytes | os.PathLike[str]) -> str:
     """``path`` as text that always prints: a NUL, a control character or a byte that is not
     UTF-8 (a lone surrogate in the ``str``) is written as an escape."""
-    text = os.fspath(path)
+    text = os.fsdecode(path) if isinstance(path, str | bytes | os.PathLike) else str(path)
     safe = text.encode("utf-8", "backslashreplace").decode("utf-8")
     return re.sub(r"[\x00-\x1f\x7f]", lambda m: f"\\x{ord(m.group()):02x}", safe)
 
@@ -75,10 +75,8 @@ def read_user_bytes(
     limit = f"{max_bytes >> 20} MiB" if max_bytes >= 1 << 20 else f"{max_bytes} bytes"
     try:
         descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except ValueError as problem:  # a NUL in the name
+    except ValueError as problem:  # a NUL in the name, or one the file system cannot encode
         raise error(f"{shown}: not a usable path ({problem}); expected a {what}") from None
-    except UnicodeEncodeError:
-        raise error(f"{shown}: not a usable path (not encodable); expected a {what}") from None
     except OSError as problem:
         reason = problem.strerror or type(problem).__name__
         raise error(f"{shown}: cannot read {what} ({reason})") from None
