@@ -42,16 +42,19 @@ def run_cli(
     args: list[str | bytes], cwd: Path, timeout_s: float = 60.0, env: dict[str, str] | None = None
 ) -> Ran:
     """Run ``python -m vlm_case ARGS`` in a process of its own; fail the test if it is still
-    running after ``timeout_s`` (it is killed). Its peak resident memory is that child's own
-    (``wait4``), not the test process's."""
+    running after ``timeout_s`` (it is killed). Its peak resident memory is the child's own
+    high-water mark (``VmHWM``, read while it runs): ``wait4``'s ``ru_maxrss`` would not do, as
+    Linux carries the forking process's peak over into the child at ``exec``."""
     command: list[str | bytes] = [sys.executable, "-m", "vlm_case", *args]
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         start = time.monotonic()
         process = subprocess.Popen(
             command, stdin=subprocess.DEVNULL, stdout=out, stderr=err, cwd=cwd, env=env
         )
+        peak_kib = 0
         while True:
-            pid, status, usage = os.wait4(process.pid, os.WNOHANG)
+            peak_kib = max(peak_kib, _high_water_kib(process.pid))
+            pid, status, _ = os.wait4(process.pid, os.WNOHANG)
             if pid:
                 break
             if time.monotonic() - start > timeout_s:
@@ -69,8 +72,20 @@ def run_cli(
             out.read().decode("utf-8", "replace"),
             err.read().decode("utf-8", "replace"),
             seconds,
-            usage.ru_maxrss / 1024.0,
+            peak_kib / 1024.0,
         )
+
+
+def _high_water_kib(pid: int) -> int:
+    """The peak resident memory of a running process so far (0 once it has exited)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return 0
+    for line in status.splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+    return 0
 
 
 def assert_refused(ran: Ran, *named: str, code: int = 2, max_mib: float = 1024.0) -> None:

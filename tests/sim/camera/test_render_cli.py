@@ -59,7 +59,7 @@ def test_render_takes_carla_style_conditions(
     assert report["labels"]["illumination_assistance"] == "strong"
     assert report["conditions"]["sun_altitude_angle"] == -90.0
     conditions.write_text("fog: 1\n")
-    assert main(arguments) == 2
+    assert main([*arguments, "--overwrite"]) == 2
     assert "unknown key(s) fog" in capsys.readouterr().err
 
 
