@@ -433,3 +433,14 @@ def test_closing_the_backend_ends_the_call_in_flight(server: _Server) -> None:
     assert answer.context is None
     assert time.perf_counter() - start < 1.5
     assert len(server.requests) == 1  # closed: no retry
+
+
+def test_a_key_a_header_cannot_carry_is_refused_without_showing_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vlm_case.context.backends import BackendError
+
+    monkeypatch.setenv("OPENAI_API_KEY", "sk-line\nbreak")
+    with pytest.raises(BackendError, match=r"\$OPENAI_API_KEY holds characters") as refused:
+        OpenAIServerBackend(OpenAIServerConfig())
+    assert "sk-line" not in str(refused.value)

@@ -183,7 +183,7 @@ def post_json(
         raise
     except TimeoutError:
         raise HttpError("timeout", f"no answer within {timeout_s:g} s") from None
-    except (OSError, http.client.HTTPException) as error:
+    except (OSError, http.client.HTTPException, ValueError) as error:  # ValueError: a bad host
         if watchdog.fired:
             raise HttpError("timeout", f"the answer took longer than {timeout_s:g} s") from None
         raise HttpError("connection", f"{type(error).__name__}: {error}") from None

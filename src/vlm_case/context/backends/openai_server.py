@@ -30,6 +30,7 @@ import numpy as np
 
 from vlm_case.context.backends.base import (
     BackendAnswer,
+    BackendError,
     ContextRequest,
     FrameReading,
     Image,
@@ -89,6 +90,11 @@ class OpenAIServerBackend:
         self.config = config
         self._endpoint = Endpoint.of(config.base_url)
         self._key = os.environ.get(config.api_key_env, "")
+        if not all(" " < character <= "~" for character in self._key):
+            raise BackendError(
+                f"the API key in ${config.api_key_env} holds characters an HTTP header cannot "
+                "carry (spaces, line breaks or non-ASCII)"
+            )
         self._headers = {"Authorization": f"Bearer {self._key or 'EMPTY'}"}
         self._closed = threading.Event()
 
