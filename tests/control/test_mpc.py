@@ -297,3 +297,33 @@ def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
     reported = relaxed.act(_observation(), DRY)
     assert not reported.diagnostics.fallback
     assert reported.diagnostics.reason == "over the time budget"
+
+
+def test_a_real_time_iteration_is_the_same_step_compiled_and_interpreted() -> None:
+    # The rti mode's step is one CasADi function over the QP data; compiling that data to C
+    # must not change the step, and the step must satisfy the linear rows (the initial state
+    # and the steering rate) that the controller checks it by.
+    from vlm_case.codegen import CompileMode
+
+    observation = _observation(speed_mps=15.0, lateral_offset_m=0.3, heading_error_rad=-0.02)
+    steps = []
+    for mode in (CompileMode.COMPILED, CompileMode.INTERPRETED):
+        controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
+        assert controller.compiled is (mode is CompileMode.COMPILED)
+        x0, parameters = controller.problem_inputs(observation, SNOW)
+        problem = controller._problem
+        result = problem.solver(
+            x0=controller._initial_guess(x0),
+            p=parameters,
+            lbx=problem.lbx,
+            ubx=problem.ubx,
+            lbg=problem.lbg,
+            ubg=problem.ubg,
+        )
+        rows = problem.rti_checked_rows
+        excess = np.maximum(problem.lbg - result["g"], result["g"] - problem.ubg)
+        assert float(excess[rows].max()) < 1e-6
+        assert np.isfinite(result["x"]).all()
+        assert np.isfinite(result["lam_g"]).all()
+        steps.append(result["x"])
+    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-7, atol=1e-7)

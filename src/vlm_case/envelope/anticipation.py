@@ -30,6 +30,8 @@ safety filter caps the acceleration with it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -63,17 +65,21 @@ def curve_speed_profile_mps(
     # 1. The friction-limited speed of each sample (squared).
     gentlest = budget / STRAIGHT_SPEED_MPS**2  # below this, a curve limits nothing
     curve_sq = budget / np.maximum(curvature, gentlest)
-    allowed_sq = np.empty_like(curve_sq)
     # 2. Beyond the preview the road goes on as it ends.
-    allowed_sq[-1] = curve_sq[-1]
-    # 3. Backwards: what braking over each segment can bring down to the next sample.
-    segment_curvature = np.maximum(curvature[:-1], curvature[1:])
-    steps = np.diff(s)
-    for j in range(len(s) - 2, -1, -1):
-        lateral = allowed_sq[j + 1] * segment_curvature[j]
-        braking = share * np.sqrt(max(budget**2 - lateral**2, 0.0))
-        allowed_sq[j] = min(curve_sq[j], allowed_sq[j + 1] + 2.0 * braking * steps[j])
-    return np.asarray(np.sqrt(allowed_sq), dtype=np.float64)
+    # 3. Backwards: what braking over each segment can bring down to the next sample (a
+    #    recursion, run on Python floats: a control step computes it for every solve).
+    curves = curve_sq.tolist()
+    segment_curvature = np.maximum(curvature[:-1], curvature[1:]).tolist()
+    steps = np.diff(s).tolist()
+    allowed = curves[-1]
+    allowed_sq = [allowed] * len(curves)
+    budget_sq = budget * budget
+    for j in range(len(curves) - 2, -1, -1):
+        lateral = allowed * segment_curvature[j]
+        braking = share * math.sqrt(max(budget_sq - lateral * lateral, 0.0))
+        allowed = min(curves[j], allowed + 2.0 * braking * steps[j])
+        allowed_sq[j] = allowed
+    return np.sqrt(np.asarray(allowed_sq, dtype=np.float64))
 
 
 def speed_limit_at_mps(

@@ -31,8 +31,9 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.layout import CONTROL, NU, NX, STATE, ParameterLayout
+from vlm_case.control.mpc.rti import RealTimeIteration, RtiStructure, real_time_iteration
 from vlm_case.control.mpc.solvers import make_solver, solver_options
 from vlm_case.control.mpc.stages import ProblemData, Stages, add_stage
 from vlm_case.envelope.config import EnvelopeConfig
@@ -42,7 +43,7 @@ from vlm_case.envelope.config import EnvelopeConfig
 class MpcProblem:
     """A built NLP solver with the bounds and layout needed to call it."""
 
-    solver: ca.Function
+    solver: ca.Function | RealTimeIteration
     lbx: np.ndarray
     ubx: np.ndarray
     lbg: np.ndarray
@@ -197,10 +198,17 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
     circle = None
     if program.circle_rows:
         circle = (program.circle_rows, ca.vertcat(*program.circle_terms))
-    plugin, options = solver_options(
-        config, program.equality, program.stage_rows, residual, circle, nlp
-    )
-    solver, compiled = make_solver(nlp, plugin, options, config.compile_mode)
+    solver: ca.Function | RealTimeIteration
+    if config.solver is SolverKind.RTI:
+        linear = ca.sum1(ca.vertcat(*program.linear_cost))
+        structure = RtiStructure(
+            nlp["x"], nlp["p"], residual, linear, nlp["g"], program.stage_rows, circle
+        )
+        solver = real_time_iteration(config, structure)
+        compiled = solver.compiled
+    else:
+        plugin, options = solver_options(config, program.equality)
+        solver, compiled = make_solver(nlp, plugin, options, config.compile_mode)
     return MpcProblem(
         solver=solver,
         lbx=np.asarray(program.lbx),

@@ -1,0 +1,210 @@
+"""The real-time iteration, called directly: one compiled QP-data function and HPIPM.
+
+One control step of the ``rti`` mode is one SQP step from the shifted previous solution
+``w``:
+
+1. One compiled function evaluates the QP's data at ``w``: the Gauss-Newton Hessian
+   ``2 J_r^T J_r`` of the cost residuals (plus, where enabled, the friction circle's curvature
+   in generalised Gauss-Newton form, and a ridge of :data:`HESSIAN_RIDGE` that only lifts the
+   directions the cost leaves flat), the cost gradient, the rows ``g(w)`` and their Jacobian.
+2. HPIPM (CasADi's ``conic`` plugin, the stage structure spelled out) solves
+
+       min_d  1/2 d^T H d + grad^T d
+       s.t.   lbg - g(w) <= J d <= ubg - g(w),   lbx - w <= d <= ubx - w
+
+   warm-started from the previous multipliers.
+3. The rows are evaluated at ``w + d`` for the controller's checks.
+
+Both calls and the arithmetic between them are one CasADi function, so a step costs one call
+from Python. CasADi's ``sqpmethod`` with ``max_iter: 1`` takes the same step but spent
+about twice as long around the QP (its line-search bookkeeping, a Hessian convexification,
+evaluations it needs for the next iteration); the step is measured by ``vlm-case bench mpc``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vlm_case.codegen import CompileError, CompileMode, load_compiled
+from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.layout import NU, NX
+
+HESSIAN_RIDGE = 1e-6
+"""Added to the Hessian's diagonal: the gap and the slacks can be flat in the cost (the gap
+without a lead in the follow range), which an interior point QP solver tolerates badly."""
+
+
+@dataclass(frozen=True)
+class RtiStructure:
+    """What the real-time iteration is built from (all CasADi SX over one decision vector).
+
+    Attributes:
+        decision, parameters: the NLP's ``x`` and ``p``.
+        residuals: the cost's squared residuals ``r`` (cost ``sum(r^2) + linear``).
+        linear_cost: the cost's linear (exact penalty) part.
+        constraints: the rows ``g``.
+        stage_rows: the non-dynamics rows of each stage (HPIPM's ``ng``).
+        circle: the friction circle's rows and its two terms per row, or None.
+    """
+
+    decision: Any
+    parameters: Any
+    residuals: Any
+    linear_cost: Any
+    constraints: Any
+    stage_rows: list[int]
+    circle: tuple[list[int], Any] | None
+
+
+def _qp_data(config: MpcConfig, structure: RtiStructure) -> ca.Function:
+    """``(w, p, lam_g) -> (H, grad, g, J)``: the QP's data at ``w`` (module docstring)."""
+    w, residuals = structure.decision, structure.residuals
+    multipliers = ca.SX.sym("lam_g", structure.constraints.size1())
+    jacobian = ca.jacobian(residuals, w)
+    hessian = 2.0 * (jacobian.T @ jacobian) + HESSIAN_RIDGE * ca.SX.eye(w.size1())
+    if structure.circle is not None and config.rti_circle_weight_cap > 0.0:
+        # Each circle row q_1^2 + q_2^2 - r^2 <= 0 adds 2 min(max(lambda, 0), cap) J_q^T J_q:
+        # positive semi-definite, so the QP stays convex.
+        rows, terms = structure.circle
+        bounded = ca.fmin(ca.fmax(multipliers[rows], 0.0), config.rti_circle_weight_cap)
+        weights = ca.repmat(bounded.T, 2, 1).reshape((-1, 1))
+        circle_jacobian = ca.jacobian(terms, w)
+        hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
+    gradient = 2.0 * (jacobian.T @ residuals) + ca.gradient(structure.linear_cost, w)
+    constraints = structure.constraints
+    return ca.Function(
+        "rti_qp_data",
+        [w, structure.parameters, multipliers],
+        [hessian, gradient, constraints, ca.jacobian(constraints, w)],
+        ["w", "p", "lam_g"],
+        ["hessian", "gradient", "g", "jacobian"],
+    )
+
+
+def _rows(structure: RtiStructure) -> ca.Function:
+    return ca.Function(
+        "rti_rows", [structure.decision, structure.parameters], [structure.constraints]
+    )
+
+
+def _qp_solver(config: MpcConfig, data: ca.Function, stage_rows: list[int]) -> ca.Function:
+    """HPIPM over the stage structure (Riccati recursion), for the QP's sparsity."""
+    n = config.horizon_steps
+    sparsity = {"h": data.sparsity_out("hessian"), "a": data.sparsity_out("jacobian")}
+    options: dict[str, Any] = {
+        "N": n,
+        "nx": [NX] * (n + 1),
+        "nu": [NU] * n + [0],
+        "ng": stage_rows,
+        "error_on_fail": False,
+        "print_problem": False,
+        "hpipm": {
+            "iter_max": config.qp_max_iterations,
+            "mode": config.qp_mode,
+            "warm_start": 1,
+        },
+    }
+    return ca.conic("rti_qp", "hpipm", sparsity, options)
+
+
+def _step(data: ca.Function, rows: ca.Function, qp: ca.Function) -> ca.Function:
+    """One SQP step as one function: ``(w, p, bounds, multipliers) -> (w+, g(w+), lam)``."""
+    n_w, n_g = data.size1_in(0), data.size1_out(2)
+    w, p = ca.MX.sym("w", n_w), ca.MX.sym("p", data.size1_in(1))
+    lbx, ubx = ca.MX.sym("lbx", n_w), ca.MX.sym("ubx", n_w)
+    lbg, ubg = ca.MX.sym("lbg", n_g), ca.MX.sym("ubg", n_g)
+    lam_x, lam_g = ca.MX.sym("lam_x", n_w), ca.MX.sym("lam_g", n_g)
+    hessian, gradient, g, jacobian = data(w, p, lam_g)
+    solution = qp(
+        h=hessian,
+        g=gradient,
+        a=jacobian,
+        lba=lbg - g,
+        uba=ubg - g,
+        lbx=lbx - w,
+        ubx=ubx - w,
+        lam_x0=lam_x,
+        lam_a0=lam_g,
+    )
+    w_next = w + solution["x"]
+    return ca.Function(
+        "rti_step",
+        [w, p, lbx, ubx, lbg, ubg, lam_x, lam_g],
+        [w_next, rows(w_next, p), solution["lam_x"], solution["lam_a"]],
+        ["x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"],
+        ["x", "g", "lam_x", "lam_g"],
+    )
+
+
+class RealTimeIteration:
+    """The ``rti`` mode's solver, called like a CasADi NLP solver (``x0``, ``p``, bounds,
+    ``lam_x0``, ``lam_g0`` in; ``x``, ``g``, ``lam_x``, ``lam_g`` out; :meth:`stats`).
+
+    Built by :func:`real_time_iteration`; ``compiled`` says whether the QP data is compiled.
+    """
+
+    def __init__(self, step: ca.Function, compiled: bool) -> None:
+        self._step = step
+        self.compiled = compiled
+        self._zeros = (np.zeros(step.size1_in(0)), np.zeros(step.size1_in(4)))
+
+    def __call__(
+        self,
+        *,
+        x0: np.ndarray,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        lam_x0: np.ndarray | None = None,
+        lam_g0: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """One SQP step from ``x0`` (a CasADi error raises RuntimeError, as nlpsol's do)."""
+        lam_x = self._zeros[0] if lam_x0 is None else lam_x0
+        lam_g = self._zeros[1] if lam_g0 is None else lam_g0
+        outputs = self._step(x0, p, lbx, ubx, lbg, ubg, lam_x, lam_g)
+        names = ("x", "g", "lam_x", "lam_g")
+        return {name: np.asarray(value).ravel() for name, value in zip(names, outputs, strict=True)}
+
+    def stats(self) -> dict[str, Any]:
+        """What nlpsol's stats would say of one step (the QP's status is not reported: the
+        controller judges the step by its rows at the new iterate)."""
+        return {"success": False, "iter_count": 1, "return_status": "rti step"}
+
+
+def real_time_iteration(config: MpcConfig, structure: RtiStructure) -> RealTimeIteration:
+    """The ``rti`` solver for one problem, its QP data compiled where it can be."""
+    data, rows = _qp_data(config, structure), _rows(structure)
+    compiled = False
+    if config.compile_mode is not CompileMode.INTERPRETED:
+        try:
+            data, rows = _compiled(data, rows)
+            compiled = True
+        except CompileError:
+            if config.compile_mode is CompileMode.COMPILED:
+                raise
+    qp = _qp_solver(config, data, structure.stage_rows)
+    return RealTimeIteration(_step(data, rows, qp), compiled)
+
+
+def _compiled(data: ca.Function, rows: ca.Function) -> tuple[ca.Function, ca.Function]:
+    """The QP-data and row functions compiled to C (cached; see vlm_case.codegen)."""
+
+    def generate(folder: Path) -> Path:
+        generator = ca.CodeGenerator("rti_qp.c", {"with_header": False})
+        generator.add(data)
+        generator.add(rows)
+        generator.generate(f"{folder}{os.sep}")
+        return folder / "rti_qp.c"
+
+    def load(library: Path) -> tuple[ca.Function, ca.Function]:
+        return ca.external(data.name(), str(library)), ca.external(rows.name(), str(library))
+
+    return load_compiled(generate, "mpc", load, ("-O2",), "compiling the MPC's QP data")
