@@ -73,10 +73,9 @@ def curve_speed_profile_mps(
     steps = np.diff(s).tolist()
     allowed = curves[-1]
     allowed_sq = [allowed] * len(curves)
-    budget_sq = budget * budget
     for j in range(len(curves) - 2, -1, -1):
         lateral = allowed * segment_curvature[j]
-        braking = share * math.sqrt(max(budget_sq - lateral * lateral, 0.0))
+        braking = share * math.sqrt(max(budget**2 - lateral**2, 0.0))
         allowed = min(curves[j], allowed + 2.0 * braking * steps[j])
         allowed_sq[j] = allowed
     return np.sqrt(np.asarray(allowed_sq, dtype=np.float64))

@@ -39,6 +39,16 @@ HESSIAN_RIDGE = 1e-6
 """Added to the Hessian's diagonal: the gap and the slacks can be flat in the cost (the gap
 without a lead in the follow range), which an interior point QP solver tolerates badly."""
 
+QP_TOLERANCE = 1e-5
+"""HPIPM's exit tolerance on each of its residuals (stationarity, equality, inequality,
+complementarity). With HPIPM's own defaults (1e-8 in speed mode) 770 of the 1,296 QPs of the
+``bench mpc`` replay ran to the iteration cap; at 1e-5, 110 did (mean 8.8 iterations instead
+of 11.7), with the same fallbacks and the same actions to 1e-4 m/s^2 on average, far inside
+the error of the linearisation a real-time iteration makes anyway. A module constant, not a
+configuration field: a new field would change the key of every stored run."""
+
+QP_RESIDUALS = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
+
 
 @dataclass(frozen=True)
 class RtiStructure:
@@ -108,6 +118,7 @@ def _qp_solver(config: MpcConfig, data: ca.Function, stage_rows: list[int]) -> c
             "iter_max": config.qp_max_iterations,
             "mode": config.qp_mode,
             "warm_start": 1,
+            **dict.fromkeys(QP_RESIDUALS, QP_TOLERANCE),
         },
     }
     return ca.conic("rti_qp", "hpipm", sparsity, options)
