@@ -24,6 +24,7 @@ evaluations it needs for the next iteration); the step is measured by ``vlm-case
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -198,9 +199,10 @@ def real_time_iteration(config: MpcConfig, structure: RtiStructure) -> RealTimeI
         try:
             data, rows = _compiled(data, rows)
             compiled = True
-        except CompileError:
+        except CompileError as error:
             if config.compile_mode is CompileMode.COMPILED:
                 raise
+            warnings.warn(f"MPC runs interpreted (slower): {error}", stacklevel=2)
     qp = _qp_solver(config, data, structure.stage_rows)
     return RealTimeIteration(_step(data, rows, qp), compiled)
 
