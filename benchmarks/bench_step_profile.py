@@ -115,7 +115,8 @@ def main() -> None:
     if args.solver is not None:
         mpc = replace(config.controller.mpc, solver=SolverKind(args.solver))
         config = replace(config, controller=replace(config.controller, mpc=mpc))
-    compose_run(config, paper_scenario("town04", "N3", 90.0, config.road))  # warm caches
+    # Warm the caches (the compiled problem, the classifier) before anything is timed.
+    compose_run(config, paper_scenario("town04", "N3", 90.0, config.road)).loop.close()
     report: dict[str, Any] = {
         "machine": platform.machine(),
         "case": "town04-N3-90",

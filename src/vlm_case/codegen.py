@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -51,6 +52,29 @@ class CompileMode(enum.StrEnum):
 
 class CompileError(OSError):
     """No C compiler, or the compiler failed, or the compiled library cannot be loaded."""
+
+
+def compiled_where_possible(
+    compile_it: Callable[[], T],
+    interpreted: T,
+    mode: CompileMode,
+    what: str,
+    errors: tuple[type[Exception], ...] = (CompileError,),
+) -> tuple[T, bool]:
+    """``compile_it()`` unless ``mode`` is interpreted, and whether it was compiled.
+
+    A failure (one of ``errors``) raises in the compiled mode; in the automatic mode
+    ``interpreted`` is returned instead, with a warning that ``what`` runs interpreted.
+    """
+    if mode is CompileMode.INTERPRETED:
+        return interpreted, False
+    try:
+        return compile_it(), True
+    except errors as error:
+        if mode is CompileMode.COMPILED:
+            raise
+        warnings.warn(f"{what} runs interpreted (slower): {error}", stacklevel=3)
+        return interpreted, False
 
 
 def cache_dir(kind: str) -> Path:

@@ -10,14 +10,13 @@ compiles when it can and falls back to the interpreter with a warning when it ca
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import CompileError, CompileMode, load_compiled
+from vlm_case.codegen import CompileError, CompileMode, compiled_where_possible, load_compiled
 from vlm_case.sim.integrator import build_stepper
 from vlm_case.validation import InvalidInputError, require_in_range
 from vlm_case.vehicle.config import VehicleConfig
@@ -65,25 +64,20 @@ class Plant:
         self.dt_s = dt_s
         self.period_s = period_s
         stepper = build_stepper(self.parameters, dt_s, substeps)
-        choice = CompileMode(backend)
-        self.backend = CompileMode.INTERPRETED
-        if choice is not CompileMode.INTERPRETED:
-            try:
-                stepper = compile_stepper(stepper)
-                self.backend = CompileMode.COMPILED
-            except (CompileError, RuntimeError) as error:
-                if choice is CompileMode.COMPILED:
-                    raise
-                warnings.warn(
-                    f"plant runs interpreted (slower): compiling failed ({error})", stacklevel=2
-                )
-        self._stepper = stepper
+        self._stepper, compiled = compiled_where_possible(
+            lambda: compile_stepper(stepper),
+            stepper,
+            CompileMode(backend),
+            "plant",
+            (CompileError, RuntimeError),
+        )
+        self.backend = CompileMode.COMPILED if compiled else CompileMode.INTERPRETED
         self._state = np.zeros(len(STATE_NAMES))
         # Evaluate through fixed buffers: no argument conversion on every call.
         self._command = np.zeros(2)
         self._friction = np.zeros(1)
         self._next = np.zeros(len(STATE_NAMES))
-        buffer, self._evaluate = stepper.buffer()
+        buffer, self._evaluate = self._stepper.buffer()
         bind_argument: Any = buffer.set_arg  # CasADi reads each size from the memoryview
         bind_result: Any = buffer.set_res
         bind_argument(0, self._state.data)

@@ -24,7 +24,6 @@ evaluations it needs for the next iteration); the step is measured by ``vlm-case
 from __future__ import annotations
 
 import os
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import CompileError, CompileMode, load_compiled
+from vlm_case.codegen import compiled_where_possible, load_compiled
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.mpc.layout import NU, NX
 
@@ -193,16 +192,10 @@ class RealTimeIteration:
 
 def real_time_iteration(config: MpcConfig, structure: RtiStructure) -> RealTimeIteration:
     """The ``rti`` solver for one problem, its QP data compiled where it can be."""
-    data, rows = _qp_data(config, structure), _rows(structure)
-    compiled = False
-    if config.compile_mode is not CompileMode.INTERPRETED:
-        try:
-            data, rows = _compiled(data, rows)
-            compiled = True
-        except CompileError as error:
-            if config.compile_mode is CompileMode.COMPILED:
-                raise
-            warnings.warn(f"MPC runs interpreted (slower): {error}", stacklevel=2)
+    functions = (_qp_data(config, structure), _rows(structure))
+    (data, rows), compiled = compiled_where_possible(
+        lambda: _compiled(*functions), functions, config.compile_mode, "MPC"
+    )
     qp = _qp_solver(config, data, structure.stage_rows)
     return RealTimeIteration(_step(data, rows, qp), compiled)
 

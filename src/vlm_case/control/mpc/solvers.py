@@ -12,13 +12,12 @@ The NLP's functions are compiled to C once per problem structure and cached on d
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 
-from vlm_case.codegen import CompileError, CompileMode, load_compiled
+from vlm_case.codegen import CompileMode, compiled_where_possible, load_compiled
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 
 
@@ -27,15 +26,7 @@ def make_solver(
 ) -> tuple[ca.Function, bool]:
     """The NLP solver, over compiled functions where possible; and whether it is compiled."""
     solver = ca.nlpsol("case_mpc", plugin, nlp, options)
-    if mode is CompileMode.INTERPRETED:
-        return solver, False
-    try:
-        return _compiled(solver, plugin, options), True
-    except CompileError as error:
-        if mode is CompileMode.COMPILED:
-            raise
-        warnings.warn(f"MPC runs interpreted (slower): {error}", stacklevel=3)
-        return solver, False
+    return compiled_where_possible(lambda: _compiled(solver, plugin, options), solver, mode, "MPC")
 
 
 def _fatrop_options(config: MpcConfig, equality: list[bool]) -> dict[str, Any]:
