@@ -120,6 +120,9 @@ def sweep_text(summary: object, runs: int) -> str:
         f"{summary.wall_s:.1f} s wall, {summary.run_wall_s:.1f} s of run time",
         f"  store: {summary.store}",
     ]
+    if len(summary.nodes) > 1 or set(summary.nodes) - {"local"}:
+        spread = ", ".join(f"{count} on {node}" for node, count in sorted(summary.nodes.items()))
+        lines.insert(1, f"  runs per node: {spread}")
     if summary.repaired:
         lines.insert(
             1,
@@ -166,6 +169,7 @@ def run_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResul
         "errors": [{"key": e.key, "error": e.error} for e in summary.errors],
         "wall_s": summary.wall_s,
         "run_wall_s": summary.run_wall_s,
+        "nodes": summary.nodes,
     }
     return CommandResult(
         text=sweep_text(summary, summary.planned), data=data, exit_code=1 if summary.errors else 0

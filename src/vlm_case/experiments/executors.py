@@ -11,7 +11,14 @@ process, :func:`vlm_case.control.mpc.problem.shared_problem`).
   crosses a fork; each exits when the parent is gone); one worker runs in this process.
 - ``ray``: one Ray task per run (``ray`` is the optional ``ray`` extra). ``address`` joins a
   running cluster (``ray start --head`` or ``auto``); without it a local Ray instance with
-  ``workers`` CPUs is started and stopped around the sweep.
+  ``workers`` CPUs is started and stopped around the sweep. The results store stays with the
+  driver: tasks return their records and only the driver writes them. A task whose worker
+  process or node dies is run again on another (Ray's system-failure retries, at most
+  :data:`WORKER_DEATHS_ALLOWED` times), so a lost node loses no run and, since only a finished
+  task returns a record, stores none twice.
+
+Each outcome names where it ran (``local``, or the Ray node's address and id), so that a
+sweep can report how its runs were spread.
 """
 
 from __future__ import annotations
@@ -25,13 +32,23 @@ import os
 from collections.abc import Generator, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, NamedTuple
 
 from vlm_case.experiments.runs import RunFailure, RunRecord, RunSpec, execute_run
 from vlm_case.validation import InvalidInputError, UnavailableError
 from vlm_case.workers import exit_with_parent
 
-Outcome = tuple[RunSpec, RunRecord | RunFailure]
+
+class Outcome(NamedTuple):
+    """One run's result and where it ran."""
+
+    spec: RunSpec
+    result: RunRecord | RunFailure
+    where: str
+
+
+LOCAL = "local"
+"""Where the local executor's runs run."""
 
 
 class ExecutorKind(enum.StrEnum):
@@ -73,7 +90,7 @@ def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
     """
     if workers == 1 or len(runs) <= 1:
         for spec in runs:
-            yield spec, execute_run(spec)
+            yield Outcome(spec, execute_run(spec), LOCAL)
         return
     queue = collections.deque(runs)
     deaths: collections.Counter[str] = collections.Counter()
@@ -89,7 +106,8 @@ def run_local(runs: list[RunSpec], workers: int) -> Iterator[Outcome]:
             deaths[spec.key] += 1
             if deaths[spec.key] > WORKER_DEATHS_ALLOWED:
                 detail = f"its worker died {deaths[spec.key]} times while it ran"
-                yield spec, RunFailure(spec.key, "worker died (killed, or out of memory?)", detail)
+                failure = RunFailure(spec.key, "worker died (killed, or out of memory?)", detail)
+                yield Outcome(spec, failure, LOCAL)
             else:
                 queue.appendleft(spec)
 
@@ -125,7 +143,7 @@ def _run_pool(
                     except BrokenProcessPool:
                         lost.append(spec)
                         continue
-                    yield spec, result
+                    yield Outcome(spec, result, LOCAL)
                 if lost:
                     lost += pending.values()
                     pending.clear()
@@ -144,8 +162,24 @@ def _ray() -> Any:
     return ray
 
 
+def _node() -> str:
+    """The Ray node this task runs on: its address and the start of its id."""
+    ray = _ray()
+    return f"{ray.util.get_node_ip_address()} {ray.get_runtime_context().get_node_id()[:8]}"
+
+
+def _execute_on_node(spec: RunSpec) -> tuple[RunRecord | RunFailure, str]:
+    """A Ray task's body: the run's result and the node it ran on."""
+    return execute_run(spec), _node()
+
+
 def run_ray(runs: list[RunSpec], workers: int, address: str | None = None) -> Iterator[Outcome]:
-    """Execute ``runs`` as Ray tasks, on a local instance of ``workers`` CPUs or at ``address``."""
+    """Execute ``runs`` as Ray tasks, on a local instance of ``workers`` CPUs or at ``address``.
+
+    A task whose worker or node dies runs again elsewhere (at most
+    :data:`WORKER_DEATHS_ALLOWED` times); a run that raises is not retried (it would raise
+    again) but comes back as a :class:`RunFailure`, like a task that ran out of retries.
+    """
     ray = _ray()
     started = not ray.is_initialized()
     if started:
@@ -160,9 +194,8 @@ def run_ray(runs: list[RunSpec], workers: int, address: str | None = None) -> It
             options["address"] = address
         ray.init(**options)
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(execute_run).options(
-            runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}}
-        )
+        task = ray.remote(num_cpus=1, max_retries=WORKER_DEATHS_ALLOWED)(_execute_on_node)
+        task = task.options(runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
         pending = {task.remote(spec): spec for spec in runs}
         try:
             while pending:
@@ -170,10 +203,12 @@ def run_ray(runs: list[RunSpec], workers: int, address: str | None = None) -> It
                 for ref in done:
                     spec = pending.pop(ref)
                     try:
-                        result = ray.get(ref)
-                    except ray.exceptions.RayError as error:  # a worker died, not the run
-                        result = RunFailure(spec.key, f"ray: {type(error).__name__}", str(error))
-                    yield spec, result
+                        result, node = ray.get(ref)
+                    except ray.exceptions.RayError as error:  # out of retries, not the run
+                        failure = RunFailure(spec.key, f"ray: {type(error).__name__}", str(error))
+                        yield Outcome(spec, failure, "ray")
+                        continue
+                    yield Outcome(spec, result, node)
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -9,6 +9,7 @@ A run that raises is reported and not stored, so the next sweep tries it again.
 
 from __future__ import annotations
 
+import collections
 import datetime
 import os
 import platform
@@ -37,6 +38,7 @@ class SweepSummary:
         errors: runs that raised (not stored).
         wall_s: the sweep's wall time.
         run_wall_s: the runs' own wall time, summed over workers.
+        nodes: runs executed per place (``local``, or each Ray node's address and id).
     """
 
     store: Path
@@ -48,6 +50,7 @@ class SweepSummary:
     repaired: int = 0
     wall_s: float = 0.0
     run_wall_s: float = 0.0
+    nodes: dict[str, int] = field(default_factory=dict)
 
 
 class _Progress:
@@ -132,13 +135,15 @@ def run_sweep(
         executed = unsuccessful = 0
         errors: list[RunFailure] = []
         run_wall = 0.0
+        nodes: collections.Counter[str] = collections.Counter()
         try:
-            for _, result in execute(todo, executor, workers=workers, address=address):
+            for _, result, where in execute(todo, executor, workers=workers, address=address):
                 if isinstance(result, RunFailure):
                     errors.append(result)
                 else:
                     store.add(result, replace=result.key in lost)
                     executed += 1
+                    nodes[where] += 1
                     unsuccessful += result.summary["outcome"] != "success"
                     run_wall += result.timings["wall_s"]
                 bar.step(unsuccessful, len(errors))
@@ -171,4 +176,5 @@ def run_sweep(
         repaired=len(lost),
         wall_s=wall,
         run_wall_s=run_wall,
+        nodes=dict(nodes),
     )
