@@ -49,6 +49,14 @@ def test_a_user_scenario_is_stored_like_a_paper_one(
     # A rerun of the same command finds both runs done.
     assert main([*args, "--json"]) == 0
     assert _last_json(capsys)["skipped"] == 2
+    # Compared with itself the store differs nowhere; a missing store is named.
+    assert main(["experiment", "compare", "--before", str(store), "--after", str(store)]) == 0
+    assert "2 runs in both (0 only before, 0 only after); outcome changed in 0" in (
+        capsys.readouterr().out
+    )
+    missing = tmp_path / "missing"
+    assert main(["experiment", "compare", "--before", str(missing), "--after", str(store)]) == 2
+    assert str(missing) in capsys.readouterr().err
 
 
 def test_user_and_paper_runs_share_one_record_shape(

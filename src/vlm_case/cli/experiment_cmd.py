@@ -1,4 +1,5 @@
-"""``vlm-case experiment run|tables|figures``: sweeps into a result store, and what it shows."""
+"""``vlm-case experiment run|tables|figures|compare``: sweeps into a result store, and what it
+shows."""
 
 from __future__ import annotations
 
@@ -253,3 +254,26 @@ def register_readers(actions: argparse._SubParsersAction[argparse.ArgumentParser
         Choice("--context", CONTEXT.choices, "only the runs of this context backend").add(parser)
         add_json_flag(parser)
         parser.set_defaults(handler=handler)
+    compare = actions.add_parser(
+        "compare", help="two stores of the same runs: changed outcomes, metric shifts"
+    )
+    compare.add_argument("--before", type=Path, required=True, metavar="STORE")
+    compare.add_argument("--after", type=Path, required=True, metavar="STORE")
+    add_json_flag(compare)
+    compare.set_defaults(handler=compare_command)
+
+
+def compare_command(args: argparse.Namespace, config: VlmCaseConfig) -> CommandResult:
+    """Match two stores' runs by what they are and list what differs."""
+    from vlm_case.analysis.compare import by_run, compare_records, comparison_text
+
+    del config
+    stores = []
+    for path in (args.before, args.after):
+        with ResultStore(path, read_only=True) as store:
+            stores.append(by_run(store.records(), str(path)))
+    comparison = compare_records(*stores)
+    return CommandResult(
+        text=comparison_text(comparison, str(args.before), str(args.after)),
+        data=comparison.to_json(),
+    )
