@@ -133,10 +133,11 @@ def test_solver_crash_gives_the_fallback(monkeypatch: pytest.MonkeyPatch) -> Non
     assert output.accel_mps2 < 0.0  # the fallback brakes
 
 
-def test_solver_crash_is_answered_by_the_rti_backup_first(
+def test_a_converging_solver_crash_is_answered_by_the_rti_backup_first(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    controller = _with_broken_solver(make_mpc("case-mpc"), monkeypatch)
+    fatrop = make_mpc("case-mpc", MpcConfig(solver=SolverKind.FATROP))
+    controller = _with_broken_solver(fatrop, monkeypatch)
     output = controller.act(_observation(lead_valid=True, gap_m=40.0, lead_speed_mps=20.0), DRY)
     assert not output.diagnostics.fallback
     assert output.diagnostics.status.startswith("rti backup")
@@ -216,7 +217,8 @@ def test_real_time_iterations_on_one_problem_converge_to_the_fatrop_solution(
 ) -> None:
     # The RTI mode takes one SQP step per control step; repeated on one fixed problem (no
     # shift, same initial state) its iterates must reach the converged solution.
-    reference = make_mpc("case-mpc", MpcConfig(max_iterations=300, tolerance=1e-8))
+    fatrop = MpcConfig(solver=SolverKind.FATROP, max_iterations=300, tolerance=1e-8)
+    reference = make_mpc("case-mpc", fatrop)
     expected = reference.act(observation, theta)
     assert not expected.diagnostics.fallback
     config = MpcConfig(solver=SolverKind.RTI, rti_circle_weight_cap=circle_cap)

@@ -3,9 +3,10 @@ the package was reorganised, and configurations saved by earlier runs still load
 
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
-were. The pinned values below were computed at RESULTS_VERSION 2 (its version 1 pins, of
-61d082a before the layout changed, held through the reorganisation); a deliberate change of
-what a run records bumps ``RESULTS_VERSION`` and these pins with it.
+were. The pinned values below were computed at RESULTS_VERSION 3, when the MPC's default
+solver became the real-time iteration (the version 1 pins, of 61d082a before the layout
+changed, held through the reorganisation); a deliberate change of what a run records bumps
+``RESULTS_VERSION`` and these pins with it.
 """
 
 from __future__ import annotations
@@ -25,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "0da1819e0e15dc772fce5cd9", "bcfd9e8523dc95c7"),
-    "reproduce_quick": (76, "3e64d474823a682c3def1b12", "41c2f8434cd03f1f"),
-    "perception": (684, "9fe823dae6d9253e639694c7", "6269ce908ff34de3"),
-    "transitions": (144, "d06e588e16a299454d7863e8", "65ebf1c98d57e952"),
-    "friction": (168, "2f3cfea5186c0ed7ec2bc98e", "77df9037876ebe45"),
+    "reproduce": (846, "67be9bf94d2bada7bb5f41f7", "c2a4569b6a00b7c5"),
+    "reproduce_quick": (76, "e357c8ce1ad17f0ea4e637df", "ed02d0686151d93e"),
+    "perception": (684, "7dd80456c51c2322272ad97f", "52fcca80e1818af2"),
+    "transitions": (144, "248d9481917497b9e2e686f5", "afc108a6a6668c0c"),
+    "friction": (168, "e15a5fddfc367f460dbc0e5b", "9bca0e617895a7ce"),
 }
 
 
@@ -46,7 +47,7 @@ def _planned_keys(plan: str) -> list[str]:
 
 @pytest.mark.parametrize("plan", sorted(PINNED))
 def test_the_planned_run_keys_are_those_of_before(plan: str) -> None:
-    assert RESULTS_VERSION == 2  # the pins belong to this version
+    assert RESULTS_VERSION == 3  # the pins belong to this version
     keys = _planned_keys(plan)
     runs, first, digest = PINNED[plan]
     assert len(keys) == runs

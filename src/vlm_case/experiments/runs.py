@@ -30,13 +30,17 @@ from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
 from vlm_case.validation import check_seeds, json_safe, to_plain
 
-RESULTS_VERSION = 2
+RESULTS_VERSION = 3
 """Bumped whenever a change of the simulator, controllers or metrics changes what a run
 records; it is part of every run's key, so a store never mixes results of two versions.
 
 2: the plant's kinematic model near standstill holds its acceleration to mu g (it moved a
 car from rest at any friction); the perception study's lead speed in m/s is ``kph * KPH``
-like the catalogue's (it was ``kph / 3.6``, one ulp apart at 70 km/h)."""
+like the catalogue's (it was ``kph / 3.6``, one ulp apart at 70 km/h).
+
+3: the MPC's default solver is the real-time iteration (``rti``, HPIPM capped at 30
+iterations) instead of fatrop, and the RTI step (also fatrop's and IPOPT's backup) is one
+compiled QP-data function and HPIPM's conic, exiting at residuals of 1e-5."""
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,8 @@ from vlm_case.validation import (
 class SolverKind(enum.StrEnum):
     """How the nonlinear program is solved."""
 
-    FATROP = "fatrop"  # structure-exploiting interior point, to convergence (the default)
-    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM
+    FATROP = "fatrop"  # structure-exploiting interior point, to convergence
+    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM (the default)
     IPOPT = "ipopt"  # interior point to convergence, warm-started: the reference
 
 
@@ -76,13 +76,16 @@ class MpcConfig:
             configuration tree it is derived from the vehicle's ``accel_time_constant_s``.
         standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
         follow_range_m: spacing is tracked only while the gap is below this.
-        solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM, the
-            fast mode) or ipopt (the reference).
+        solver: rti (default: one SQP iteration per step with HPIPM, the fast mode), fatrop
+            (converged) or ipopt (the reference). On the paper's 846 runs rti gives the
+            outcomes fatrop gives (docs/design.md, "Solvers").
         max_iterations, tolerance, mu_init: solver settings (fatrop and IPOPT; tolerance is
             the scaled NLP error, 1e-4: one more digit costs ~2 iterations per solve and moves
             the applied action by less than the plant's actuator noise).
         qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
-            balance, robust) for the RTI mode's QP.
+            balance, robust) for the RTI mode's QP. A QP stopped by the cap leaves the
+            step's initial-state rows unmet and the braking fallback acts: on the ``bench
+            mpc`` replay a cap of 15 gave 10 such fallbacks in 1,296 steps, 30 none.
         rti_circle_weight_cap: 0 (default) keeps the RTI Hessian to the cost's Gauss-Newton
             term. A positive value adds the friction circle's curvature in generalised
             Gauss-Newton form, each circle row weighted by its multiplier capped at this
@@ -132,9 +135,9 @@ class MpcConfig:
     standstill_spacing_m: float = non_negative(5.0)
     time_headway_s: float = non_negative(1.2)
     follow_range_m: float = positive(80.0)
-    solver: SolverKind = SolverKind.FATROP
+    solver: SolverKind = SolverKind.RTI
     max_iterations: int = count(30, 1)
-    qp_max_iterations: int = count(15, 1)
+    qp_max_iterations: int = count(30, 1)
     qp_mode: str = "speed"
     rti_circle_weight_cap: float = non_negative(0.0)
     tolerance: float = positive(1e-4)
