@@ -2,14 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import signal
-import socket
-import subprocess
-import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -20,6 +12,7 @@ import pytest
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import ExecutorKind, Outcome, execute
+from vlm_case.experiments.local_cluster import local_cluster
 from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
@@ -92,56 +85,6 @@ def test_a_reused_solver_drives_as_a_fresh_one(plan: list[RunSpec]) -> None:
     assert again.log_parquet != b""
 
 
-class _RayNode:
-    """One ``ray start --block`` process (a head or a worker node) in its own process group."""
-
-    def __init__(self, arguments: list[str], temp_dir: Path) -> None:
-        ray_cli = Path(sys.executable).with_name("ray")
-        command = [str(ray_cli), "start", "--block", "--num-cpus", "1", *arguments]
-        command += ["--object-store-memory", str(100 * 2**20), "--disable-usage-stats"]
-        command += ["--temp-dir", str(temp_dir)] if "--head" in arguments else []
-        self.process = subprocess.Popen(
-            command,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-            env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"},
-        )
-
-    def _processes(self) -> dict[int, str]:
-        """Its processes (its session: the node's daemons and its workers) and their titles."""
-        found = {}
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            with contextlib.suppress(OSError, IndexError, ValueError):
-                fields = stat.read_text().rsplit(")", 1)[1].split()
-                if int(fields[3]) == self.process.pid:
-                    title = (stat.parent / "cmdline").read_bytes().split(b"\0")[0]
-                    found[int(stat.parent.name)] = title.decode(errors="replace")
-        return found
-
-    def is_running(self, task: str) -> bool:
-        """Whether a worker of this node is executing ``task`` (Ray titles a worker process
-        ``ray::<task>`` while it runs one)."""
-        return any(title == f"ray::{task}" for title in self._processes().values())
-
-    def kill(self) -> None:
-        """SIGKILL every process of the node, workers included (each has its own group)."""
-        for pid in self._processes():
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        self.process.wait(timeout=30)
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def _alive_nodes(ray: Any) -> list[str]:
-    return [node["NodeID"] for node in ray.nodes() if node["Alive"]]
-
-
 def test_a_two_node_ray_cluster_spreads_the_runs_and_survives_losing_a_node(
     tmp_path: Path, plan_of: Callable[[tuple[int, ...]], list[RunSpec]]
 ) -> None:
@@ -149,39 +92,18 @@ def test_a_two_node_ray_cluster_spreads_the_runs_and_survives_losing_a_node(
     both; the second node is killed (every process of it, SIGKILL) after it finished a run and
     while it runs another; every run is stored once, none fails, and the records are the
     ones this process stores."""
-    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray")
     runs = plan_of((3, 4))  # eight runs
-    temp_dir = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths
-    port = _free_port()
-    address = f"127.0.0.1:{port}"
-    head = _RayNode(["--head", "--port", str(port), "--include-dashboard=false"], temp_dir)
-    second: _RayNode | None = None
-    try:
-        deadline = time.monotonic() + 120
-        while True:  # the head takes a few seconds to listen
-            try:
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
-                break
-            except ConnectionError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(1.0)
-        head_id = _alive_nodes(ray)[0]
-        second = _RayNode(["--address", address], temp_dir)
-        while len(_alive_nodes(ray)) < 2:
-            assert time.monotonic() < deadline, "the second node did not join"
-            time.sleep(0.5)
-        (second_id,) = set(_alive_nodes(ray)) - {head_id}
-        ray.shutdown()  # the sweep joins the cluster by its address, as --address does
-
-        killed_after: list[str] = []
+    killed_after: list[str] = []
+    with local_cluster([1, 1]) as (address, (_, second)):
 
         def execute_then_kill(*args: Any, **kwargs: Any) -> Iterator[Outcome]:
             for done, outcome in enumerate(execute(*args, **kwargs), start=1):
-                if not killed_after and second_id[:8] in outcome.where and done < len(runs) - 1:
-                    assert second is not None
+                if not killed_after and second.node_id[:8] in outcome.where:
+                    assert done < len(runs) - 1, "the second node finished no run early enough"
+                    deadline = time.monotonic() + 60
                     while not second.is_running("_execute_on_node"):  # its next run
-                        assert time.monotonic() < deadline + 60, "the second node ran no more"
+                        assert time.monotonic() < deadline, "the second node ran no more"
                         time.sleep(0.05)
                     second.kill()
                     killed_after.append(outcome.spec.key)
@@ -192,13 +114,6 @@ def test_a_two_node_ray_cluster_spreads_the_runs_and_survives_losing_a_node(
             summary = run_sweep(
                 runs, tmp_path / "cluster", executor=ExecutorKind.RAY, address=address
             )
-    finally:
-        if ray.is_initialized():
-            ray.shutdown()
-        for node in (second, head):
-            if node is not None:
-                node.kill()
-        shutil.rmtree(temp_dir, ignore_errors=True)
 
     assert killed_after, "the second node finished no run before the sweep's last two"
     assert summary.errors == []

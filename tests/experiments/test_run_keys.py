@@ -3,8 +3,8 @@ the package was reorganised, and configurations saved by earlier runs still load
 
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
-were. The pinned values below were computed at RESULTS_VERSION 3, when the MPC's default
-solver became the real-time iteration (the version 1 pins, of 61d082a before the layout
+were. The pinned values below were computed at RESULTS_VERSION 3, when the real-time
+iteration (fatrop's backup) was rebuilt and its QP cap raised (the version 1 pins, of 61d082a before the layout
 changed, held through the reorganisation); a deliberate change of what a run records bumps
 ``RESULTS_VERSION`` and these pins with it.
 """
@@ -26,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "67be9bf94d2bada7bb5f41f7", "c2a4569b6a00b7c5"),
-    "reproduce_quick": (76, "e357c8ce1ad17f0ea4e637df", "ed02d0686151d93e"),
-    "perception": (684, "7dd80456c51c2322272ad97f", "52fcca80e1818af2"),
-    "transitions": (144, "248d9481917497b9e2e686f5", "afc108a6a6668c0c"),
-    "friction": (168, "e15a5fddfc367f460dbc0e5b", "9bca0e617895a7ce"),
+    "reproduce": (846, "054efcc0fb7eda2e4c05d610", "a2cb72cc3f0f15f6"),
+    "reproduce_quick": (76, "db1d7364da49571a220e54bf", "dd1330b9558eca0e"),
+    "perception": (684, "4a833050377a749d5ea21702", "0e2230859bfbeb25"),
+    "transitions": (144, "119f556a9a403f19b22ed94d", "fcc6c6b5bd30e9cf"),
+    "friction": (168, "e72a71ab521d6479df8f662e", "94d3ddcfd3490c77"),
 }
 
 

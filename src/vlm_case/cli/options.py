@@ -38,7 +38,7 @@ CONTROLLER = Choice(
 SOLVER = Choice(
     "--solver",
     SOLVERS,
-    "the MPC's solver (default: the configuration's controller.mpc.solver, rti)",
+    "the MPC's solver (default: the configuration's controller.mpc.solver, fatrop)",
 )
 CONTEXT = Choice(
     "--context",

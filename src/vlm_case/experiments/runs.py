@@ -38,9 +38,10 @@ records; it is part of every run's key, so a store never mixes results of two ve
 car from rest at any friction); the perception study's lead speed in m/s is ``kph * KPH``
 like the catalogue's (it was ``kph / 3.6``, one ulp apart at 70 km/h).
 
-3: the MPC's default solver is the real-time iteration (``rti``, HPIPM capped at 30
-iterations) instead of fatrop, and the RTI step (also fatrop's and IPOPT's backup) is one
-compiled QP-data function and HPIPM's conic, exiting at residuals of 1e-5."""
+3: the real-time iteration (the ``rti`` mode, and the backup of a failed fatrop or IPOPT
+solve) is one compiled QP-data function and HPIPM's conic, exiting at residuals of 1e-5,
+with at most 30 HPIPM iterations instead of 15 (it was CasADi's ``sqpmethod`` with one
+iteration); a run whose backup fires can differ from version 2's."""
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,8 @@ from vlm_case.validation import (
 class SolverKind(enum.StrEnum):
     """How the nonlinear program is solved."""
 
-    FATROP = "fatrop"  # structure-exploiting interior point, to convergence
-    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM (the default)
+    FATROP = "fatrop"  # structure-exploiting interior point, to convergence (the default)
+    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM
     IPOPT = "ipopt"  # interior point to convergence, warm-started: the reference
 
 
@@ -76,9 +76,9 @@ class MpcConfig:
             configuration tree it is derived from the vehicle's ``accel_time_constant_s``.
         standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
         follow_range_m: spacing is tracked only while the gap is below this.
-        solver: rti (default: one SQP iteration per step with HPIPM, the fast mode), fatrop
-            (converged) or ipopt (the reference). On the paper's 846 runs rti gives the
-            outcomes fatrop gives (docs/design.md, "Solvers").
+        solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM,
+            the fast mode) or ipopt (the reference). rti is not the default: on snow it keeps
+            less margin than the converged plan (docs/design.md, "Solvers").
         max_iterations, tolerance, mu_init: solver settings (fatrop and IPOPT; tolerance is
             the scaled NLP error, 1e-4: one more digit costs ~2 iterations per solve and moves
             the applied action by less than the plant's actuator noise).
@@ -135,7 +135,7 @@ class MpcConfig:
     standstill_spacing_m: float = non_negative(5.0)
     time_headway_s: float = non_negative(1.2)
     follow_range_m: float = positive(80.0)
-    solver: SolverKind = SolverKind.RTI
+    solver: SolverKind = SolverKind.FATROP
     max_iterations: int = count(30, 1)
     qp_max_iterations: int = count(30, 1)
     qp_mode: str = "speed"
