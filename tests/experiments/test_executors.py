@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -129,3 +130,16 @@ def test_a_two_node_ray_cluster_spreads_the_runs_and_survives_losing_a_node(
         assert _same(clustered[key][1], log)
     with ResultStore(tmp_path / "cluster", read_only=True) as store:
         assert len(store.records()) == len(runs)  # nothing stored twice
+
+
+def test_a_sweep_summary_names_the_nodes_only_when_there_are_several() -> None:
+    from vlm_case.cli.experiment_cmd import sweep_text
+    from vlm_case.experiments.sweep import SweepSummary
+
+    def text(nodes: dict[str, int]) -> str:
+        summary = SweepSummary(Path("s"), planned=3, skipped=0, executed=3, unsuccessful=0)
+        return sweep_text(replace(summary, nodes=nodes), 3)
+
+    assert "runs per node" not in text({"local": 3})
+    spread = text({"10.0.0.1 aaaaaaaa": 2, "10.0.0.2 bbbbbbbb": 1})
+    assert "runs per node: 2 on 10.0.0.1 aaaaaaaa, 1 on 10.0.0.2 bbbbbbbb" in spread

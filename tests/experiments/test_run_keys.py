@@ -4,9 +4,9 @@ the package was reorganised, and configurations saved by earlier runs still load
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
 were. The pinned values below were computed at RESULTS_VERSION 3, when the real-time
-iteration (fatrop's backup) was rebuilt and its QP cap raised (the version 1 pins, of 61d082a before the layout
-changed, held through the reorganisation); a deliberate change of what a run records bumps
-``RESULTS_VERSION`` and these pins with it.
+iteration (fatrop's backup) was rebuilt and its QP cap raised (the version 1 pins, of 61d082a
+before the layout changed, held through the reorganisation); a deliberate change of what a
+run records bumps ``RESULTS_VERSION`` and these pins with it.
 """
 
 from __future__ import annotations
