@@ -17,25 +17,11 @@ import json
 import os
 import platform
 import tempfile
-import time
 from pathlib import Path
-from typing import Any
 
-from bench_sweep import plan
+from bench_sweep import plan, timed_sweep
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.local_cluster import local_cluster
-from vlm_case.experiments.runs import RunSpec
-from vlm_case.experiments.sweep import SweepSummary, run_sweep
-
-
-def _timed(
-    runs: list[RunSpec], folder: str, executor: ExecutorKind, **where: Any
-) -> tuple[float, SweepSummary]:
-    start = time.perf_counter()
-    summary = run_sweep(runs, Path(folder) / "store", executor=executor, progress=False, **where)
-    wall = time.perf_counter() - start
-    assert not summary.errors, summary.errors[0].detail
-    return wall, summary
 
 
 def main() -> None:
@@ -47,10 +33,12 @@ def main() -> None:
     runs = plan(args.runs, args.context)
     print(f"{platform.platform()}, {os.cpu_count()} CPUs; {len(runs)} runs, context {args.context}")
     with tempfile.TemporaryDirectory() as folder:
-        local_s, _ = _timed(runs, folder, ExecutorKind.LOCAL, workers=2)
+        local_s, _ = timed_sweep(runs, Path(folder) / "store", ExecutorKind.LOCAL, workers=2)
     print(f"  local, 2 workers:          {local_s:7.1f} s wall")
     with local_cluster([1, 1]) as (address, _), tempfile.TemporaryDirectory() as folder:
-        cluster_s, summary = _timed(runs, folder, ExecutorKind.RAY, address=address)
+        cluster_s, summary = timed_sweep(
+            runs, Path(folder) / "store", ExecutorKind.RAY, address=address
+        )
     spread = ", ".join(f"{n} on {node}" for node, n in sorted(summary.nodes.items()))
     print(f"  ray, 2 nodes x 1 CPU:      {cluster_s:7.1f} s wall ({spread})")
     ratio = cluster_s / local_s

@@ -22,12 +22,13 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from vlm_case.config import VlmCaseConfig
 from vlm_case.experiments.executors import ExecutorKind
 from vlm_case.experiments.runs import RunSpec, plan_runs
 from vlm_case.experiments.store import ResultStore
-from vlm_case.experiments.sweep import run_sweep
+from vlm_case.experiments.sweep import SweepSummary, run_sweep
 from vlm_case.scenarios.catalogue import paper_spec
 
 
@@ -38,6 +39,17 @@ def plan(n_runs: int, context: str) -> list[RunSpec]:
     specs = [paper_spec("town03", c, s) for c in ("C1", "C2", "C3") for s in (40.0, 50.0, 60.0)]
     seeds = tuple(range(-(-n_runs // len(specs))))
     return plan_runs(specs, ("case-mpc",), seeds, config)[:n_runs]
+
+
+def timed_sweep(
+    runs: list[RunSpec], store: Path, executor: ExecutorKind, **where: Any
+) -> tuple[float, SweepSummary]:
+    """One sweep of ``runs`` into a fresh ``store``: its wall time and summary (no errors)."""
+    start = time.perf_counter()
+    summary = run_sweep(runs, store, executor=executor, progress=False, **where)
+    wall = time.perf_counter() - start
+    assert not summary.errors, summary.errors[0].detail
+    return wall, summary
 
 
 def main() -> None:
@@ -54,12 +66,7 @@ def main() -> None:
     for kind in (ExecutorKind.LOCAL, ExecutorKind.RAY):
         for workers in sorted({1, cores}):
             with tempfile.TemporaryDirectory() as folder:
-                start = time.perf_counter()
-                summary = run_sweep(
-                    runs, Path(folder) / "store", executor=kind, workers=workers, progress=False
-                )
-                wall = time.perf_counter() - start
-                assert not summary.errors, summary.errors[0].detail
+                wall, _ = timed_sweep(runs, Path(folder) / "store", kind, workers=workers)
                 with ResultStore(Path(folder) / "store", read_only=True) as store:
                     for record in store.records():
                         for key, value in record["timings"].items():

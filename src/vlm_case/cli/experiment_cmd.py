@@ -14,7 +14,7 @@ from vlm_case.cli.output import CommandResult, add_json_flag
 from vlm_case.config import VlmCaseConfig
 from vlm_case.control.mpc.config import SolverKind
 from vlm_case.control.registry import CONTROLLERS
-from vlm_case.experiments.executors import ExecutorKind, check_executor
+from vlm_case.experiments.executors import LOCAL, ExecutorKind, check_executor
 from vlm_case.experiments.runs import RunSpec, plan_group, plan_user_scenarios
 from vlm_case.experiments.store import ResultStore
 from vlm_case.outputs import output_folder
@@ -121,7 +121,7 @@ def sweep_text(summary: object, runs: int) -> str:
         f"{summary.wall_s:.1f} s wall, {summary.run_wall_s:.1f} s of run time",
         f"  store: {summary.store}",
     ]
-    if len(summary.nodes) > 1 or set(summary.nodes) - {"local"}:
+    if set(summary.nodes) - {LOCAL}:  # a Ray sweep (the local pool is one place)
         spread = ", ".join(f"{count} on {node}" for node, count in sorted(summary.nodes.items()))
         lines.insert(1, f"  runs per node: {spread}")
     if summary.repaired:
