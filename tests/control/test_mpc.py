@@ -14,6 +14,7 @@ from vlm_case.control.base import Observation
 from vlm_case.control.mpc.config import MpcConfig, SolverKind
 from vlm_case.control.mpc.controller import MpcController
 from vlm_case.control.mpc.layout import NX
+from vlm_case.control.mpc.rti import RealTimeIteration
 from vlm_case.control.mpc.variants import VARIANTS, make_mpc
 from vlm_case.envelope.parameters import EnvelopeParameters
 from vlm_case.scenarios.paper import get_condition
@@ -301,19 +302,32 @@ def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
     assert reported.diagnostics.reason == "over the time budget"
 
 
-def test_a_real_time_iteration_is_the_same_step_compiled_and_interpreted() -> None:
-    # The rti mode's step is one CasADi function over the QP data; compiling that data to C
-    # must not change the step, and the step must satisfy the linear rows (the initial state
-    # and the steering rate) that the controller checks it by.
+@pytest.mark.parametrize(
+    ("observation", "theta"),
+    [
+        (_observation(speed_mps=15.0, lateral_offset_m=0.3, heading_error_rad=-0.02), SNOW),
+        (_observation(lead_valid=True, gap_m=30.0, lead_speed_mps=10.0), DRY),
+        (_observation(preview_curvature_1pm=np.full_like(PREVIEW, 0.01), speed_mps=15.0), SNOW),
+    ],
+    ids=["offset on snow", "lead ahead", "snowy curve"],
+)
+def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
+    observation: Observation, theta: EnvelopeParameters
+) -> None:
+    # The rti mode calls HPIPM directly (compiled stage blocks); interpreted, it goes through
+    # CasADi's conic interface. Both solve one QP, so the steps and multipliers agree to the
+    # QP's tolerance, and each step meets the linear rows the controller checks it by (the
+    # initial state and the steering rate).
     from vlm_case.codegen import CompileMode
 
-    observation = _observation(speed_mps=15.0, lateral_offset_m=0.3, heading_error_rad=-0.02)
-    steps = []
+    results = []
     for mode in (CompileMode.COMPILED, CompileMode.INTERPRETED):
         controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
-        assert controller.compiled is (mode is CompileMode.COMPILED)
-        x0, parameters = controller.problem_inputs(observation, SNOW)
         problem = controller._problem
+        assert controller.compiled is (mode is CompileMode.COMPILED)
+        assert isinstance(problem.solver, RealTimeIteration)
+        assert problem.solver.direct is (mode is CompileMode.COMPILED)
+        x0, parameters = controller.problem_inputs(observation, theta)
         result = problem.solver(
             x0=controller._initial_guess(x0),
             p=parameters,
@@ -325,7 +339,51 @@ def test_a_real_time_iteration_is_the_same_step_compiled_and_interpreted() -> No
         rows = problem.rti_checked_rows
         excess = np.maximum(problem.lbg - result["g"], result["g"] - problem.ubg)
         assert float(excess[rows].max()) < 1e-6
-        assert np.isfinite(result["x"]).all()
-        assert np.isfinite(result["lam_g"]).all()
-        steps.append(result["x"])
-    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-7, atol=1e-7)
+        assert all(np.isfinite(value).all() for value in result.values())
+        results.append(result)
+    direct, conic = results
+    np.testing.assert_allclose(direct["x"], conic["x"], atol=1e-3)
+    np.testing.assert_allclose(direct["g"], conic["g"], atol=1e-3)
+    for name in ("lam_x", "lam_g"):
+        scale = 1.0 + np.abs(conic[name])
+        assert float(np.max(np.abs(direct[name] - conic[name]) / scale)) < 1e-2, name
+
+
+def test_the_direct_step_meets_the_initial_state_even_when_hpipm_stops_early() -> None:
+    # Cold-started too fast into a snowy curve, this QP needs more interior-point iterations
+    # than the cap allows through conic; the direct call folds the initial state's step into
+    # stage 0, so the step keeps the measured state exactly whatever HPIPM does.
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, qp_max_iterations=3))
+    problem = controller._problem
+    observation = _observation(preview_curvature_1pm=np.full_like(PREVIEW, 0.02), speed_mps=22.0)
+    x0, parameters = controller.problem_inputs(observation, SNOW)
+    guess = controller._initial_guess(x0)
+    result = problem.solver(
+        x0=guess, p=parameters, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg
+    )
+    assert problem.solver.stats()["qp_iterations"] == 3  # stopped by the cap
+    np.testing.assert_array_equal(result["x"][:NX], x0)
+    initial = [i for i, name in enumerate(problem.constraint_names) if name.startswith("init")]
+    assert np.abs(result["g"][initial]).max() == 0.0
+
+
+def test_without_a_compiled_hpipm_call_the_rti_mode_goes_through_conic(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import vlm_case.control.mpc.rti as rti
+    from vlm_case.codegen import CompileError, CompileMode
+    from vlm_case.control.mpc.problem import build_problem
+    from vlm_case.envelope.config import EnvelopeConfig
+
+    def no_compiler(*_: object) -> None:
+        raise CompileError("no C compiler found")
+
+    monkeypatch.setattr(rti, "_direct", no_compiler)
+    automatic = MpcConfig(solver=SolverKind.RTI, compile_mode=CompileMode.AUTO)
+    with pytest.warns(UserWarning, match="conic interface"):
+        problem = build_problem(automatic, EnvelopeConfig(), True)
+    assert isinstance(problem.solver, RealTimeIteration)
+    assert not problem.solver.direct
+    strict = dataclasses.replace(automatic, compile_mode=CompileMode.COMPILED)
+    with pytest.raises(CompileError, match="no C compiler"):
+        build_problem(strict, EnvelopeConfig(), True)

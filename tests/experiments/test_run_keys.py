@@ -3,10 +3,10 @@ the package was reorganised, and configurations saved by earlier runs still load
 
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
-were. The pinned values below were computed at RESULTS_VERSION 3, when the real-time
-iteration (fatrop's backup) was rebuilt and its QP cap raised (the version 1 pins, of 61d082a
-before the layout changed, held through the reorganisation); a deliberate change of what a
-run records bumps ``RESULTS_VERSION`` and these pins with it.
+were. The pinned values below were computed at RESULTS_VERSION 4, when the ``rti`` mode began
+to call HPIPM directly (the version 1 pins, of 61d082a before the layout changed, held through
+the reorganisation); a deliberate change of what a run records bumps ``RESULTS_VERSION`` and
+these pins with it.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "054efcc0fb7eda2e4c05d610", "a2cb72cc3f0f15f6"),
-    "reproduce_quick": (76, "db1d7364da49571a220e54bf", "dd1330b9558eca0e"),
-    "perception": (684, "4a833050377a749d5ea21702", "0e2230859bfbeb25"),
-    "transitions": (144, "119f556a9a403f19b22ed94d", "fcc6c6b5bd30e9cf"),
-    "friction": (168, "e72a71ab521d6479df8f662e", "94d3ddcfd3490c77"),
+    "reproduce": (846, "3042c43647461e74d7b325ba", "26c82609817b9942"),
+    "reproduce_quick": (76, "f6611879edb4efe956738d13", "4035062ba25a25c5"),
+    "perception": (684, "d2466ee153919e76e6d8ca30", "576e9180e51646b0"),
+    "transitions": (144, "3266993f96bcdff132311dea", "49ea3afee62b0bc2"),
+    "friction": (168, "9f124c83393d9f57952caf35", "5d5f024c6e655ce6"),
 }
 
 
@@ -47,7 +47,7 @@ def _planned_keys(plan: str) -> list[str]:
 
 @pytest.mark.parametrize("plan", sorted(PINNED))
 def test_the_planned_run_keys_are_those_of_before(plan: str) -> None:
-    assert RESULTS_VERSION == 3  # the pins belong to this version
+    assert RESULTS_VERSION == 4  # the pins belong to this version
     keys = _planned_keys(plan)
     runs, first, digest = PINNED[plan]
     assert len(keys) == runs

@@ -30,7 +30,7 @@ from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
 from vlm_case.validation import check_seeds, json_safe, to_plain
 
-RESULTS_VERSION = 3
+RESULTS_VERSION = 4
 """Bumped whenever a change of the simulator, controllers or metrics changes what a run
 records; it is part of every run's key, so a store never mixes results of two versions.
 
@@ -41,7 +41,12 @@ like the catalogue's (it was ``kph / 3.6``, one ulp apart at 70 km/h).
 3: the real-time iteration (the ``rti`` mode, and the backup of a failed fatrop or IPOPT
 solve) is one compiled QP-data function and HPIPM's conic, exiting at residuals of 1e-5,
 with at most 30 HPIPM iterations instead of 15 (it was CasADi's ``sqpmethod`` with one
-iteration); a run whose backup fires can differ from version 2's."""
+iteration); a run whose backup fires can differ from version 2's.
+
+4: the ``rti`` mode calls HPIPM directly (:mod:`vlm_case.control.mpc.hpipm_qp`), the initial
+state's step folded into stage 0; its steps differ from version 3's where HPIPM stopped at
+its iteration cap. fatrop and IPOPT runs record what they recorded at version 3 (their RTI
+backup still goes through CasADi's conic interface)."""
 
 
 @dataclass(frozen=True)

@@ -83,7 +83,7 @@ class MpcController:
         self._backup: MpcProblem | None = None
         if config.solver is not SolverKind.RTI and config.rti_backup:
             rti = replace(config, solver=SolverKind.RTI)
-            self._backup = shared_problem(rti, self.envelope, use)
+            self._backup = shared_problem(rti, self.envelope, use, backup=True)
         self._previous: np.ndarray | None = None
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
         self._last_command = (0.0, 0.0)

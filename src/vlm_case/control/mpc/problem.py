@@ -157,23 +157,31 @@ class MpcProblem:
 
 
 @functools.lru_cache(maxsize=16)
-def shared_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool) -> MpcProblem:
+def shared_problem(
+    config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool, backup: bool = False
+) -> MpcProblem:
     """:func:`build_problem`, built once per process for each (config, envelope, flag).
 
     A sweep builds a fresh controller for every run; building and loading the compiled
     solver each time cost ~0.3 s per problem. Solvers are called one at a time, so
     controllers of the same configuration can share one.
     """
-    return build_problem(config, envelope, use_envelope)
+    return build_problem(config, envelope, use_envelope, backup)
 
 
-def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool) -> MpcProblem:
+def build_problem(
+    config: MpcConfig, envelope: EnvelopeConfig, use_envelope: bool, backup: bool = False
+) -> MpcProblem:
     """Build the NLP solver for one MPC configuration (see module docstring).
 
     Args:
         config: horizon, weights, limits and solver.
         envelope: the envelope parameters (smoothed for the solver by ``config``).
         use_envelope: impose U_safe's rows (Base MPC has none).
+        backup: the real-time iteration that backs up a failed fatrop or IPOPT solve. It
+            keeps CasADi's ``conic`` interface to HPIPM, whose QPs it solved at results
+            version 3, so that the converged modes' runs record what they recorded then;
+            the ``rti`` mode calls HPIPM directly (:mod:`.hpipm_qp`).
     """
     n = config.horizon_steps
     rows = config.envelope_for_mpc(envelope)
@@ -202,9 +210,19 @@ def build_problem(config: MpcConfig, envelope: EnvelopeConfig, use_envelope: boo
     if config.solver is SolverKind.RTI:
         linear = ca.sum1(ca.vertcat(*program.linear_cost))
         structure = RtiStructure(
-            nlp["x"], nlp["p"], residual, linear, nlp["g"], program.stage_rows, circle
+            nlp["x"],
+            nlp["p"],
+            residual,
+            linear,
+            nlp["g"],
+            program.stage_rows,
+            circle,
+            tuple(program.names),
+            tuple(program.stages),
+            np.asarray(program.lbx),
+            np.asarray(program.ubx),
         )
-        solver = real_time_iteration(config, structure)
+        solver = real_time_iteration(config, structure, direct=not backup)
         compiled = solver.compiled
     else:
         plugin, options = solver_options(config, program.equality)

@@ -24,6 +24,7 @@ evaluations it needs for the next iteration); the step is measured by ``vlm-case
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import compiled_where_possible, load_compiled
+from vlm_case.codegen import CompileError, CompileMode, compiled_where_possible, load_compiled
 from vlm_case.control.mpc.config import MpcConfig
+from vlm_case.control.mpc.hpipm_qp import (
+    DirectHpipm,
+    OcpLayout,
+    StructureError,
+    load_direct_hpipm,
+    ocp_blocks,
+)
 from vlm_case.control.mpc.layout import NU, NX
 
 HESSIAN_RIDGE = 1e-6
@@ -61,6 +69,8 @@ class RtiStructure:
         constraints: the rows ``g``.
         stage_rows: the non-dynamics rows of each stage (HPIPM's ``ng``).
         circle: the friction circle's rows and its two terms per row, or None.
+        names, stages: each row's name and stage.
+        lbx, ubx: the decision variables' bounds.
     """
 
     decision: Any
@@ -70,10 +80,15 @@ class RtiStructure:
     constraints: Any
     stage_rows: list[int]
     circle: tuple[list[int], Any] | None
+    names: tuple[str, ...]
+    stages: tuple[int, ...]
+    lbx: np.ndarray
+    ubx: np.ndarray
 
 
-def _qp_data(config: MpcConfig, structure: RtiStructure) -> ca.Function:
-    """``(w, p, lam_g) -> (H, grad, g, J)``: the QP's data at ``w`` (module docstring)."""
+def _qp_terms(config: MpcConfig, structure: RtiStructure) -> tuple[Any, ...]:
+    """The QP's data at ``w`` as SX: (H, grad, g, J, lam_g), ``lam_g`` the multipliers that
+    weight the circle's curvature (unused with ``rti_circle_weight_cap`` 0)."""
     w, residuals = structure.decision, structure.residuals
     multipliers = ca.SX.sym("lam_g", structure.constraints.size1())
     jacobian = ca.jacobian(residuals, w)
@@ -88,10 +103,16 @@ def _qp_data(config: MpcConfig, structure: RtiStructure) -> ca.Function:
         hessian += 2.0 * circle_jacobian.T @ (ca.diag(weights) @ circle_jacobian)
     gradient = 2.0 * (jacobian.T @ residuals) + ca.gradient(structure.linear_cost, w)
     constraints = structure.constraints
+    return hessian, gradient, constraints, ca.jacobian(constraints, w), multipliers
+
+
+def _qp_data(config: MpcConfig, structure: RtiStructure) -> ca.Function:
+    """``(w, p, lam_g) -> (H, grad, g, J)``: the QP's data at ``w`` (module docstring)."""
+    hessian, gradient, constraints, jacobian, multipliers = _qp_terms(config, structure)
     return ca.Function(
         "rti_qp_data",
-        [w, structure.parameters, multipliers],
-        [hessian, gradient, constraints, ca.jacobian(constraints, w)],
+        [structure.decision, structure.parameters, multipliers],
+        [hessian, gradient, constraints, jacobian],
         ["w", "p", "lam_g"],
         ["hessian", "gradient", "g", "jacobian"],
     )
@@ -157,13 +178,19 @@ class RealTimeIteration:
     """The ``rti`` mode's solver, called like a CasADi NLP solver (``x0``, ``p``, bounds,
     ``lam_x0``, ``lam_g0`` in; ``x``, ``g``, ``lam_x``, ``lam_g`` out; :meth:`stats`).
 
-    Built by :func:`real_time_iteration`; ``compiled`` says whether the QP data is compiled.
+    Built by :func:`real_time_iteration`: either HPIPM called directly
+    (:mod:`.hpipm_qp`, compiled) or the one CasADi function of :func:`_step`; ``compiled``
+    says whether the QP data is compiled, ``direct`` whether HPIPM is called directly.
     """
 
-    def __init__(self, step: ca.Function, compiled: bool) -> None:
+    def __init__(self, step: ca.Function | DirectHpipm, compiled: bool) -> None:
         self._step = step
         self.compiled = compiled
-        self._zeros = (np.zeros(step.size1_in(0)), np.zeros(step.size1_in(4)))
+        self.direct = isinstance(step, DirectHpipm)
+        n_w = step.size1_in(0) if isinstance(step, ca.Function) else step.n_variables
+        n_g = step.size1_in(4) if isinstance(step, ca.Function) else step.n_rows
+        self._zeros = (np.zeros(n_w), np.zeros(n_g))
+        self._qp_iterations = 0
 
     def __call__(
         self,
@@ -180,6 +207,12 @@ class RealTimeIteration:
         """One SQP step from ``x0`` (a CasADi error raises RuntimeError, as nlpsol's do)."""
         lam_x = self._zeros[0] if lam_x0 is None else lam_x0
         lam_g = self._zeros[1] if lam_g0 is None else lam_g0
+        if isinstance(self._step, DirectHpipm):
+            step, lam_x, lam_g, _, self._qp_iterations = self._step.qp(
+                x0, p, lbx, ubx, lbg, ubg, lam_g
+            )
+            w_next = x0 + step
+            return {"x": w_next, "g": self._step.rows(w_next, p), "lam_x": lam_x, "lam_g": lam_g}
         outputs = self._step(x0, p, lbx, ubx, lbg, ubg, lam_x, lam_g)
         names = ("x", "g", "lam_x", "lam_g")
         return {name: np.asarray(value).ravel() for name, value in zip(names, outputs, strict=True)}
@@ -187,17 +220,47 @@ class RealTimeIteration:
     def stats(self) -> dict[str, Any]:
         """What nlpsol's stats would say of one step (the QP's status is not reported: the
         controller judges the step by its rows at the new iterate)."""
-        return {"success": False, "iter_count": 1, "return_status": "rti step"}
+        return {
+            "success": False,
+            "iter_count": 1,
+            "return_status": "rti step",
+            "qp_iterations": self._qp_iterations,
+        }
 
 
-def real_time_iteration(config: MpcConfig, structure: RtiStructure) -> RealTimeIteration:
-    """The ``rti`` solver for one problem, its QP data compiled where it can be."""
+def real_time_iteration(
+    config: MpcConfig, structure: RtiStructure, direct: bool = True
+) -> RealTimeIteration:
+    """The ``rti`` solver for one problem: HPIPM called directly (``direct``, where it can be
+    compiled), else CasADi's ``conic`` interface with the QP data compiled where it can be."""
+    if direct and config.compile_mode is not CompileMode.INTERPRETED:
+        try:
+            return RealTimeIteration(_direct(config, structure), compiled=True)
+        except (CompileError, StructureError) as error:
+            if config.compile_mode is CompileMode.COMPILED:
+                raise
+            warnings.warn(
+                f"the MPC's QP goes through CasADi's conic interface (slower): {error}",
+                stacklevel=2,
+            )
     functions = (_qp_data(config, structure), _rows(structure))
     (data, rows), compiled = compiled_where_possible(
         lambda: _compiled(*functions), functions, config.compile_mode, "MPC"
     )
     qp = _qp_solver(config, data, structure.stage_rows)
     return RealTimeIteration(_step(data, rows, qp), compiled)
+
+
+def _direct(config: MpcConfig, structure: RtiStructure) -> DirectHpipm:
+    """The QP's stage blocks and HPIPM compiled into one library (:mod:`.hpipm_qp`)."""
+    terms = _qp_terms(config, structure)
+    bounds = (structure.lbx, structure.ubx)
+    layout = OcpLayout.of(
+        config.horizon_steps, structure.names, structure.stages, bounds, terms[3], terms[0]
+    )
+    blocks = ocp_blocks(layout, terms, structure.decision, structure.parameters)
+    options = (config.qp_mode, config.qp_max_iterations, QP_TOLERANCE)
+    return load_direct_hpipm(layout, blocks, _rows(structure), options)
 
 
 def _compiled(data: ca.Function, rows: ca.Function) -> tuple[ca.Function, ca.Function]:
