@@ -1,24 +1,26 @@
-"""The real-time iteration, called directly: one compiled QP-data function and HPIPM.
+"""The real-time iteration: one SQP step per control step, its QP solved by HPIPM.
 
 One control step of the ``rti`` mode is one SQP step from the shifted previous solution
 ``w``:
 
-1. One compiled function evaluates the QP's data at ``w``: the Gauss-Newton Hessian
-   ``2 J_r^T J_r`` of the cost residuals (plus, where enabled, the friction circle's curvature
-   in generalised Gauss-Newton form, and a ridge of :data:`HESSIAN_RIDGE` that only lifts the
-   directions the cost leaves flat), the cost gradient, the rows ``g(w)`` and their Jacobian.
-2. HPIPM (CasADi's ``conic`` plugin, the stage structure spelled out) solves
+1. The QP's data at ``w``: the Gauss-Newton Hessian ``2 J_r^T J_r`` of the cost residuals
+   (plus, where enabled, the friction circle's curvature in generalised Gauss-Newton form,
+   and a ridge of :data:`HESSIAN_RIDGE` that only lifts the directions the cost leaves flat),
+   the cost gradient, the rows ``g(w)`` and their Jacobian.
+2. HPIPM solves
 
        min_d  1/2 d^T H d + grad^T d
        s.t.   lbg - g(w) <= J d <= ubg - g(w),   lbx - w <= d <= ubx - w
 
-   warm-started from the previous multipliers.
 3. The rows are evaluated at ``w + d`` for the controller's checks.
 
-Both calls and the arithmetic between them are one CasADi function, so a step costs one call
-from Python. CasADi's ``sqpmethod`` with ``max_iter: 1`` takes the same step but spent
-about twice as long around the QP (its line-search bookkeeping, a Hessian convexification,
-evaluations it needs for the next iteration); the step is measured by ``vlm-case bench mpc``.
+Two ways to run it, one QP: where a C compiler is found, the ``rti`` mode evaluates the QP's
+dense stage blocks and calls HPIPM directly (:mod:`.hpipm_layout`, :mod:`.hpipm_qp`: one
+compiled library, no per-call allocation); otherwise, and for fatrop's RTI backup (so that
+the converged modes record what they did at results version 3), the data function and
+CasADi's ``conic`` plugin form one CasADi function (:func:`_step`). CasADi's ``sqpmethod``
+with ``max_iter: 1`` takes the same step but spent about twice as long around the QP; the
+step is measured by ``vlm-case bench mpc``.
 """
 
 from __future__ import annotations
@@ -34,13 +36,8 @@ import numpy as np
 
 from vlm_case.codegen import CompileError, CompileMode, compiled_where_possible, load_compiled
 from vlm_case.control.mpc.config import MpcConfig
-from vlm_case.control.mpc.hpipm_qp import (
-    DirectHpipm,
-    OcpLayout,
-    StructureError,
-    load_direct_hpipm,
-    ocp_blocks,
-)
+from vlm_case.control.mpc.hpipm_layout import OcpLayout, StructureError, ocp_blocks
+from vlm_case.control.mpc.hpipm_qp import DirectHpipm, load_direct_hpipm
 from vlm_case.control.mpc.layout import NU, NX
 
 HESSIAN_RIDGE = 1e-6
