@@ -416,7 +416,7 @@ def test_an_envelope_override_reaches_the_mpc_and_reloads_bit_for_bit(
     assert default[0]["outcome"] == wide[0]["outcome"] == "success"
     assert wide[1]["envelope"]["standstill_gap_m"] == 8.0
     assert wide[1]["controller"]["name"] == "case-mpc"
-    assert wide[0]["solver"] == wide[1]["controller"]["mpc"]["solver"] == "fatrop"
+    assert wide[0]["solver"] == wide[1]["controller"]["mpc"]["solver"] == "rti"
     assert wide[2]["gap_m"][-1] >= 8.0
     assert wide[2]["gap_m"][-1] > default[2]["gap_m"][-1] + 2.0
     # Reloading the saved configuration reproduces the run bit for bit.

@@ -4,9 +4,9 @@ the package was reorganised, and configurations saved by earlier runs still load
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
 were. The pinned values below were computed at RESULTS_VERSION 4, when the ``rti`` mode began
-to call HPIPM directly (the version 1 pins, of 61d082a before the layout changed, held through
-the reorganisation); a deliberate change of what a run records bumps ``RESULTS_VERSION`` and
-these pins with it.
+to call HPIPM directly and became the default solver (the version 1 pins, of 61d082a before
+the layout changed, held through the reorganisation); a deliberate change of what a run
+records bumps ``RESULTS_VERSION`` and these pins with it.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "3042c43647461e74d7b325ba", "26c82609817b9942"),
-    "reproduce_quick": (76, "f6611879edb4efe956738d13", "4035062ba25a25c5"),
-    "perception": (684, "d2466ee153919e76e6d8ca30", "576e9180e51646b0"),
-    "transitions": (144, "3266993f96bcdff132311dea", "49ea3afee62b0bc2"),
-    "friction": (168, "9f124c83393d9f57952caf35", "5d5f024c6e655ce6"),
+    "reproduce": (846, "6005c77d7148777a4960e256", "7b64d202a4673f59"),
+    "reproduce_quick": (76, "047d9ec51ef481e6ed8845cb", "8b31771922d9d644"),
+    "perception": (684, "c70b6ab74496b05ada987e3e", "bf10022bd51e52fb"),
+    "transitions": (144, "cae409c5e2f1d832a409207c", "97577888d42d9e15"),
+    "friction": (168, "491e751358f7d2294aae8974", "a03322e8eb79bd26"),
 }
 
 

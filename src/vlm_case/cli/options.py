@@ -38,7 +38,7 @@ CONTROLLER = Choice(
 SOLVER = Choice(
     "--solver",
     SOLVERS,
-    "the MPC's solver (default: the configuration's controller.mpc.solver, fatrop)",
+    "the MPC's solver (default: the configuration's controller.mpc.solver, rti)",
 )
 CONTEXT = Choice(
     "--context",

@@ -26,8 +26,8 @@ from vlm_case.validation import (
 class SolverKind(enum.StrEnum):
     """How the nonlinear program is solved."""
 
-    FATROP = "fatrop"  # structure-exploiting interior point, to convergence (the default)
-    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM
+    FATROP = "fatrop"  # structure-exploiting interior point, to convergence
+    RTI = "rti"  # one SQP step per control step, the QP solved by HPIPM (the default)
     IPOPT = "ipopt"  # interior point to convergence, warm-started: the reference
 
 
@@ -76,16 +76,18 @@ class MpcConfig:
             configuration tree it is derived from the vehicle's ``accel_time_constant_s``.
         standstill_spacing_m, time_headway_s: d_h and tau_h of the desired spacing.
         follow_range_m: spacing is tracked only while the gap is below this.
-        solver: fatrop (default, converged), rti (one SQP iteration per step with HPIPM,
-            the fast mode) or ipopt (the reference). rti is not the default: on snow it keeps
-            less margin than the converged plan (docs/design.md, "Solvers").
+        solver: rti (default: one SQP iteration per step, its QP solved by HPIPM called
+            directly), fatrop (converged) or ipopt (the reference). The evidence for the
+            default is in docs/design.md, "Solvers".
         max_iterations, tolerance, mu_init: solver settings (fatrop and IPOPT; tolerance is
             the scaled NLP error, 1e-4: one more digit costs ~2 iterations per solve and moves
             the applied action by less than the plant's actuator noise).
         qp_max_iterations, qp_mode: HPIPM's iteration cap and mode (speed_abs, speed,
-            balance, robust) for the RTI mode's QP. A QP stopped by the cap leaves the
-            step's initial-state rows unmet and the braking fallback acts: on the ``bench
-            mpc`` replay a cap of 15 gave 10 such fallbacks in 1,296 steps, 30 none.
+            balance, robust) for the real-time iteration's QP. Through CasADi's conic
+            interface (fatrop's backup) a QP stopped by the cap leaves the step's
+            initial-state rows unmet and the braking fallback acts: on the ``bench mpc``
+            replay a cap of 15 gave 10 such fallbacks in 1,296 steps, 30 none. Called
+            directly (the rti mode) the initial state holds exactly; 13 QPs reach the cap.
         rti_circle_weight_cap: 0 (default) keeps the RTI Hessian to the cost's Gauss-Newton
             term. A positive value adds the friction circle's curvature in generalised
             Gauss-Newton form, each circle row weighted by its multiplier capped at this
@@ -135,7 +137,7 @@ class MpcConfig:
     standstill_spacing_m: float = non_negative(5.0)
     time_headway_s: float = non_negative(1.2)
     follow_range_m: float = positive(80.0)
-    solver: SolverKind = SolverKind.FATROP
+    solver: SolverKind = SolverKind.RTI
     max_iterations: int = count(30, 1)
     qp_max_iterations: int = count(30, 1)
     qp_mode: str = "speed"

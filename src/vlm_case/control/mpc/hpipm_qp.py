@@ -167,6 +167,7 @@ class DirectHpipm:
         self._tail = self._blocks[n_blocks - tail :]  # a view: refreshed by every call
         self._out = np.zeros(self._scatter.size)
         self._info = np.zeros(_INFO)
+        self._buffers = tuple(map(_pointer, (self._blocks, self._out, self._info)))
 
     def __del__(self) -> None:
         handle = getattr(self, "_handle", None)
@@ -181,13 +182,7 @@ class DirectHpipm:
             RuntimeError: HPIPM's memory could not be had, or the QP's data failed.
         """
         arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in inputs]
-        status = self._library.vc_rti_qp(
-            self._handle,
-            *map(_pointer, arrays),
-            _pointer(self._blocks),
-            _pointer(self._out),
-            _pointer(self._info),
-        )
+        status = self._library.vc_rti_qp(self._handle, *map(_pointer, arrays), *self._buffers)
         if status < 0:
             raise RuntimeError(f"the RTI's QP could not be set up (code {status})")
         out, scatter, layout = self._out, self._scatter, self._layout

@@ -1,7 +1,7 @@
 """How the MPC's NLP is solved to convergence: each converging mode's options, and the
 compiled NLP functions (the real-time iteration is built in :mod:`.rti`).
 
-* ``fatrop`` (default): structure-exploiting interior point, iteration-capped.
+* ``fatrop``: structure-exploiting interior point, iteration-capped (the converged mode).
 * ``ipopt``: the reference, warm-started with primal and dual values; its iterations and its
   wall time are capped.
 
