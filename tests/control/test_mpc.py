@@ -367,6 +367,34 @@ def test_the_direct_step_meets_the_initial_state_even_when_hpipm_stops_early() -
     assert np.abs(result["g"][initial]).max() == 0.0
 
 
+def test_a_real_time_iteration_above_the_curve_speed_profile_brakes_as_it_asks() -> None:
+    # 18 m/s on snow, 100 m before a curve of radius 50 m (sqrt(f_m mu g / kappa) = 9.1 m/s),
+    # just under the profile here (18.35 m/s) but not after the actuator's lag:
+    # whatever the single SQP step plans, the command applied is at most the profile's
+    # ceiling, which here brakes; from rest on a straight the profile holds nothing back.
+    from vlm_case.envelope.anticipation import (
+        anticipation_accel_ceiling_mps2,
+        curve_speed_profile_mps,
+    )
+
+    curve = np.where(PREVIEW >= 100.0, 0.02, 0.0)
+    observation = _observation(speed_mps=18.0, preview_curvature_1pm=curve)
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    profile = curve_speed_profile_mps(
+        observation.preview_s_m, curve, SNOW.friction_coeff, controller.envelope
+    )
+    ceiling = anticipation_accel_ceiling_mps2(
+        18.0, observation.s_m, observation.preview_s_m, profile, accel_lag_s=0.2
+    )
+    assert controller.config.accel_min_mps2 < ceiling < 0.0
+    for _ in range(5):  # the first step and four warm-started ones
+        output = controller.act(observation, SNOW)
+        assert output.accel_mps2 <= ceiling + 1e-12
+    controller.reset()
+    start = controller.act(_observation(speed_mps=0.0, target_speed_mps=25.0), DRY)
+    assert start.accel_mps2 == pytest.approx(controller.config.accel_max_mps2)
+
+
 def test_without_a_compiled_hpipm_call_the_rti_mode_goes_through_conic(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -15,6 +15,12 @@ Each control step:
 5. Apply the first action if the solver converged or stopped at a primal-feasible point;
    otherwise apply the fallback: brake at the envelope's b(mu) while holding the lane, passed
    through the safety filter so that it lies in U_safe.
+6. A real-time iteration's first action is exact only where its linearisation is: it is
+   projected onto the friction circle at the current state, and (with the envelope's curve-
+   speed profile) held to the braking the profile asks for where the car is at or above it.
+   Without that, on the approach to a snowy curve, the iteration's commands alternated
+   between +1.65 and -1.6 m/s^2 from plans with large slacks and the car kept its speed
+   (docs/design.md, "Solvers").
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from vlm_case.control.mpc.problem import MpcProblem, shared_problem
 from vlm_case.control.preview import curvature_over_window, stopping_window_m
 from vlm_case.envelope.anticipation import (
     STRAIGHT_SPEED_MPS,
+    anticipation_accel_ceiling_mps2,
     curve_speed_profile_mps,
     speed_limit_at_mps,
 )
@@ -238,6 +245,8 @@ class MpcController:
             reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = attempt.accel_mps2, attempt.steer_rad
+        if attempt.rti:
+            accel = self._under_the_profile(accel, observation, used)
         self._last_command = (accel, steer)
         slack = float(solution[problem.slack_indices].sum())
         elapsed = time.perf_counter() - start
@@ -315,6 +324,37 @@ class MpcController:
             accel_mps2=accel,
             steer_rad=steer,
         )
+
+    def _under_the_profile(
+        self, accel: float, observation: Observation, theta: EnvelopeParameters
+    ) -> float:
+        """A real-time iteration's command, held to the braking the curve-speed profile asks
+        for now (its ceiling, as the safety filter computes it, where that is negative).
+
+        Where the ceiling is positive the car is below the profile and the plan's own
+        profile rows govern: the ceiling assumes one constant acceleration to the end of the
+        preview and would slow every start (2.2 instead of 3 m/s^2 from rest on Town04).
+        Without the envelope's profile nothing is held.
+        """
+        if not (self.flags.use_envelope and self.config.anticipation):
+            return accel
+        profile = curve_speed_profile_mps(
+            observation.preview_s_m,
+            observation.preview_curvature_1pm,
+            theta.friction_coeff,
+            self.envelope,
+        )
+        ceiling = anticipation_accel_ceiling_mps2(
+            observation.speed_mps,
+            observation.s_m,
+            observation.preview_s_m,
+            profile,
+            accel_mps2=observation.accel_mps2,
+            accel_lag_s=self.config.accel_lag_s,
+        )
+        if ceiling >= 0.0 or accel <= ceiling:
+            return accel
+        return max(ceiling, self.config.accel_min_mps2)
 
     def _onto_friction_circle(
         self, accel: float, steer: float, x0: np.ndarray, theta: EnvelopeParameters
