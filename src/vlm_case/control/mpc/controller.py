@@ -94,6 +94,7 @@ class MpcController:
         self._previous: np.ndarray | None = None
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
         self._last_command = (0.0, 0.0)
+        self._profile_mps = np.empty(0)  # the curve-speed profile of the current step
 
     @property
     def compiled(self) -> bool:
@@ -141,6 +142,7 @@ class MpcController:
         if self.flags.use_envelope and self.config.anticipation:
             profile = curve_speed_profile_mps(preview_s, preview_k, friction, self.envelope)
             limits = speed_limit_at_mps(next_s, preview_s, profile)
+            self._profile_mps = profile
         else:
             limits = np.full(n, STRAIGHT_SPEED_MPS)
         return curvature, braking_curvature, limits
@@ -246,7 +248,7 @@ class MpcController:
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = attempt.accel_mps2, attempt.steer_rad
         if attempt.rti:
-            accel = self._under_the_profile(accel, observation, used)
+            accel = self._under_the_profile(accel, observation)
         self._last_command = (accel, steer)
         slack = float(solution[problem.slack_indices].sum())
         elapsed = time.perf_counter() - start
@@ -325,11 +327,10 @@ class MpcController:
             steer_rad=steer,
         )
 
-    def _under_the_profile(
-        self, accel: float, observation: Observation, theta: EnvelopeParameters
-    ) -> float:
+    def _under_the_profile(self, accel: float, observation: Observation) -> float:
         """A real-time iteration's command, held to the braking the curve-speed profile asks
-        for now (its ceiling, as the safety filter computes it, where that is negative).
+        for now (its ceiling, as the safety filter computes it, where that is negative). The
+        profile is this step's, from :meth:`_stage_road`.
 
         Where the ceiling is positive the car is below the profile and the plan's own
         profile rows govern: the ceiling assumes one constant acceleration to the end of the
@@ -338,17 +339,11 @@ class MpcController:
         """
         if not (self.flags.use_envelope and self.config.anticipation):
             return accel
-        profile = curve_speed_profile_mps(
-            observation.preview_s_m,
-            observation.preview_curvature_1pm,
-            theta.friction_coeff,
-            self.envelope,
-        )
         ceiling = anticipation_accel_ceiling_mps2(
             observation.speed_mps,
             observation.s_m,
             observation.preview_s_m,
-            profile,
+            self._profile_mps,
             accel_mps2=observation.accel_mps2,
             accel_lag_s=self.config.accel_lag_s,
         )
