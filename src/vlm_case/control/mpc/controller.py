@@ -16,8 +16,9 @@ Each control step:
    otherwise apply the fallback: brake at the envelope's b(mu) while holding the lane, passed
    through the safety filter so that it lies in U_safe.
 6. A real-time iteration's first action is exact only where its linearisation is: it is
-   projected onto the friction circle at the current state, and (with the envelope's curve-
-   speed profile) held to the braking the profile asks for where the car is at or above it.
+   projected onto the friction circle at the current state, and in the rti mode (with the
+   envelope's curve-speed profile) held to the braking the profile asks for where the car is
+   at or above it.
    Without that, on the approach to a snowy curve, the iteration's commands alternated
    between +1.65 and -1.6 m/s^2 from plans with large slacks and the car kept its speed
    (docs/design.md, "Solvers").
@@ -247,7 +248,7 @@ class MpcController:
             reason = f"solve took longer than the {1e3 * config.time_budget_s:.0f} ms budget"
             return self._fallback(observation, used, start, reason, iterations, status)
         accel, steer = attempt.accel_mps2, attempt.steer_rad
-        if attempt.rti:
+        if attempt.rti and not attempt.backup:
             accel = self._under_the_profile(accel, observation)
         self._last_command = (accel, steer)
         slack = float(solution[problem.slack_indices].sum())
@@ -335,7 +336,9 @@ class MpcController:
         Where the ceiling is positive the car is below the profile and the plan's own
         profile rows govern: the ceiling assumes one constant acceleration to the end of the
         preview and would slow every start (2.2 instead of 3 m/s^2 from rest on Town04).
-        Without the envelope's profile nothing is held.
+        Without the envelope's profile nothing is held. fatrop's RTI backup is not held
+        either, so that the converged modes record what they did at results version 3 (the
+        usability rule of every mode is the recoverability issue's).
         """
         if not (self.flags.use_envelope and self.config.anticipation):
             return accel
