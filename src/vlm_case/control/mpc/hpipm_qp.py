@@ -16,6 +16,7 @@ HPIPM's tolerance. A test checks the two paths against each other.
 
 from __future__ import annotations
 
+import _ctypes
 import ctypes
 import os
 from dataclasses import dataclass
@@ -126,6 +127,7 @@ class DirectHpipm:
         qp_options: tuple[str, int, float],
     ) -> None:
         self._library = library
+        self._close = _ctypes.dlclose  # kept: __del__ may run while the interpreter exits
         self._layout = layout
         self._scatter = _Scatter.of(layout)
         self.n_variables, self.n_rows, n_blocks = sizes
@@ -173,6 +175,10 @@ class DirectHpipm:
         handle = getattr(self, "_handle", None)
         if handle is not None:
             self._library.vc_qp_free(handle)
+        # Let the loader forget the library too: dlopen finds a library by its path, so a
+        # library rebuilt in the cache under the same name would otherwise never be loaded
+        # again by this process (ctypes never closes what it opened).
+        self._close(self._library._handle)
 
     def qp(self, *inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
         """(step, lam_x, lam_g, status, iterations) of the QP at
