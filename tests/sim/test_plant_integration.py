@@ -125,3 +125,29 @@ def test_the_wheel_mode_is_as_stiff_as_documented_and_each_step_stays_stable() -
     assert stiffness[1.0] == pytest.approx(stiffness[3.0], rel=1e-6)
     assert stiffness[5.0] == pytest.approx(stiffness[3.0] * 3.0 / 5.0, rel=0.02)
     assert stiffness[10.0] * 1e-3 < RK4_STIFFNESS_LIMIT < stiffness[5.0] * 1e-3
+
+
+def test_plants_share_a_stepper_but_not_a_state() -> None:
+    # The stepper is built once per process for a vehicle and step; each plant keeps its own
+    # buffers, so advancing one leaves another where it was, and a state read after an
+    # advance or a reset is the new one.
+    first, second = Plant(), Plant()
+    assert first._stepper is second._stepper
+    start = initial_state(DEFAULT, x_m=0.0, y_m=0.0, yaw_rad=0.0, speed_mps=10.0)
+    first.reset(start)
+    second.reset(start)
+    before = second.state
+    for _ in range(10):
+        moved = first.advance(steer_rad=0.02, accel_mps2=1.0, friction=0.8)
+    assert moved == first.state
+    assert moved.x_m > 4.0
+    assert moved.speed_mps > 10.0
+    assert second.state == before
+    np.testing.assert_array_equal(second.state_vector, start)
+    second.advance(steer_rad=0.0, accel_mps2=0.0, friction=0.8)
+    assert second.state != before
+    first.reset(start)
+    assert first.state.x_m == 0.0
+    assert first.state.speed_mps == 10.0
+    other = Plant(WITH_ABS)
+    assert other._stepper is not first._stepper

@@ -9,6 +9,8 @@ compiles when it can and falls back to the interpreter with a warning when it ca
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -16,7 +18,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vlm_case.codegen import CompileError, CompileMode, compiled_where_possible, load_compiled
+from vlm_case.codegen import (
+    CompileError,
+    CompileMode,
+    cache_dir,
+    compiled_where_possible,
+    load_compiled,
+)
 from vlm_case.sim.integrator import build_stepper
 from vlm_case.validation import InvalidInputError, require_in_range
 from vlm_case.vehicle.config import VehicleConfig
@@ -36,6 +44,20 @@ def compile_stepper(function: ca.Function) -> ca.Function:
         return ca.external(function.name(), str(library))
 
     return load_compiled(generate, "plants", load, ("-O2",))
+
+
+@functools.lru_cache(maxsize=8)
+def _stepper(
+    parameters: VehicleConfig, dt_s: float, substeps: int, mode: CompileMode, cache: Path
+) -> tuple[ca.Function, bool]:
+    """The period's stepper and whether it is compiled, built once per process for each
+    vehicle, step and cache folder (building and loading it cost about 0.1 s, a tenth of
+    a short run; a plant keeps its own buffers, so one function serves every plant)."""
+    del cache  # part of the key only: a new cache folder is a new library
+    stepper = build_stepper(parameters, dt_s, substeps)
+    return compiled_where_possible(
+        lambda: compile_stepper(stepper), stepper, mode, "plant", (CompileError, RuntimeError)
+    )
 
 
 class Plant:
@@ -63,16 +85,12 @@ class Plant:
             raise InvalidInputError(f"period_s: {period_s} is not a multiple of dt_s {dt_s}")
         self.dt_s = dt_s
         self.period_s = period_s
-        stepper = build_stepper(self.parameters, dt_s, substeps)
-        self._stepper, compiled = compiled_where_possible(
-            lambda: compile_stepper(stepper),
-            stepper,
-            CompileMode(backend),
-            "plant",
-            (CompileError, RuntimeError),
+        self._stepper, compiled = _stepper(
+            self.parameters, dt_s, substeps, CompileMode(backend), cache_dir("plants")
         )
         self.backend = CompileMode.COMPILED if compiled else CompileMode.INTERPRETED
         self._state = np.zeros(len(STATE_NAMES))
+        self._view: PlantState | None = None
         # Evaluate through fixed buffers: no argument conversion on every call.
         self._command = np.zeros(2)
         self._friction = np.zeros(1)
@@ -88,8 +106,10 @@ class Plant:
 
     @property
     def state(self) -> PlantState:
-        """The current state."""
-        return PlantState.from_vector(self._state)
+        """The current state (one immutable view per state: a step reads it many times)."""
+        if self._view is None:
+            self._view = PlantState.from_vector(self._state)
+        return self._view
 
     @property
     def state_vector(self) -> FloatArray:
@@ -102,6 +122,7 @@ class Plant:
         if vector.shape != (len(STATE_NAMES),) or not np.isfinite(vector).all():
             raise InvalidInputError(f"plant state must be {len(STATE_NAMES)} finite numbers")
         self._state[:] = vector
+        self._view = None
 
     def advance(self, *, steer_rad: float, accel_mps2: float, friction: float) -> PlantState:
         """Integrate one control period with the command and road friction held.
@@ -114,11 +135,12 @@ class Plant:
         Raises:
             InvalidInputError: a command or the friction is not finite (never integrated).
         """
-        if not (np.isfinite(steer_rad) and np.isfinite(accel_mps2)):
+        if not (math.isfinite(steer_rad) and math.isfinite(accel_mps2)):
             raise InvalidInputError("plant command must be finite")
         require_in_range("friction", friction, 0.0, 1.5, low_inclusive=False)
         self._command[0], self._command[1] = steer_rad, accel_mps2
         self._friction[0] = friction
         self._evaluate()
         self._state[:] = self._next
+        self._view = None
         return self.state

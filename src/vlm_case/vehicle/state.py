@@ -55,7 +55,7 @@ class PlantState:
     @classmethod
     def from_vector(cls, vector: FloatArray) -> PlantState:
         """Name the entries of a state vector."""
-        return cls(*(float(value) for value in vector))
+        return cls(*np.asarray(vector, dtype=np.float64).tolist())
 
     def to_vector(self) -> FloatArray:
         """The state vector, in :data:`STATE_NAMES` order."""

@@ -123,14 +123,14 @@ class DirectHpipm:
         self,
         library: ctypes.CDLL,
         layout: OcpLayout,
-        sizes: tuple[int, int, int],
+        sizes: tuple[int, int, int, int],
         qp_options: tuple[str, int, float],
     ) -> None:
         self._library = library
         self._close = _ctypes.dlclose  # kept: __del__ may run while the interpreter exits
         self._layout = layout
         self._scatter = _Scatter.of(layout)
-        self.n_variables, self.n_rows, n_blocks = sizes
+        self.n_variables, n_parameters, self.n_rows, n_blocks = sizes
         mode, iter_max, tolerance = qp_options
         dims = layout.dimensions()
         ints = [(ctypes.c_int * len(dims[name]))(*dims[name]) for name in dims]
@@ -169,7 +169,15 @@ class DirectHpipm:
         self._tail = self._blocks[n_blocks - tail :]  # a view: refreshed by every call
         self._out = np.zeros(self._scatter.size)
         self._info = np.zeros(_INFO)
-        self._buffers = tuple(map(_pointer, (self._blocks, self._out, self._info)))
+        # The inputs are copied into buffers of their own, whose addresses are taken once:
+        # a copy checks each input's length and type, and costs less than converting every
+        # argument on every call (asking an array for its address makes a ctypes object).
+        n_w, n_p, n_g = self.n_variables, n_parameters, self.n_rows
+        self._inputs = tuple(np.zeros(size) for size in (n_w, n_p, n_w, n_w, n_g, n_g, n_g))
+        self._row_inputs = (np.zeros(n_w), np.zeros(n_p))
+        outputs = (self._blocks, self._out, self._info)
+        self._arguments = (self._handle, *map(_pointer, (*self._inputs, *outputs)))
+        self._row_arguments = (self._handle, *map(_pointer, self._row_inputs))
 
     def __del__(self) -> None:
         handle = getattr(self, "_handle", None)
@@ -185,10 +193,12 @@ class DirectHpipm:
         ``(w, p, lbx, ubx, lbg, ubg, lam_g)``.
 
         Raises:
+            ValueError: an input is not of its length.
             RuntimeError: HPIPM's memory could not be had, or the QP's data failed.
         """
-        arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in inputs]
-        status = self._library.vc_rti_qp(self._handle, *map(_pointer, arrays), *self._buffers)
+        for buffer, values in zip(self._inputs, inputs, strict=True):
+            buffer[:] = values
+        status = self._library.vc_rti_qp(*self._arguments)
         if status < 0:
             raise RuntimeError(f"the RTI's QP could not be set up (code {status})")
         out, scatter, layout = self._out, self._scatter, self._layout
@@ -229,8 +239,9 @@ class DirectHpipm:
     def rows(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The NLP's rows at ``w``."""
         g = np.zeros(self.n_rows)
-        w, p = (np.ascontiguousarray(a, dtype=np.float64) for a in (w, p))
-        if self._library.vc_rows(self._handle, _pointer(w), _pointer(p), _pointer(g)) < 0:
+        self._row_inputs[0][:] = w
+        self._row_inputs[1][:] = p
+        if self._library.vc_rows(*self._row_arguments, _pointer(g)) < 0:
             raise RuntimeError("the NLP's rows could not be evaluated")
         return g
 
@@ -283,5 +294,5 @@ def load_direct_hpipm(
         "-lblasfeo",
     )
     library = load_compiled(generate, "mpc", load, flags, "compiling the MPC's QP and HPIPM call")
-    sizes = (blocks.size1_in(0), rows.size1_out(0), blocks.size1_out(0))
+    sizes = (blocks.size1_in(0), blocks.size1_in(1), rows.size1_out(0), blocks.size1_out(0))
     return DirectHpipm(library, layout, sizes, qp_options)
