@@ -86,6 +86,10 @@ class VlmMpcController:
         options: dict[str, Any] = {
             "print_time": False,
             "error_on_fail": False,
+            # The QP's matrices as scalar expressions: evaluating the MX graph in CasADi's
+            # virtual machine was 0.36 of a 0.86 ms call (the same numbers: 300 random
+            # problems gave bit-identical solutions either way).
+            "expand": True,
             "osqp": {"verbose": False},
         }
         return ca.qpsol("vlm_mpc", "osqp", qp, options)
