@@ -38,8 +38,8 @@ def curvature_over_window(
     distance does not limit the stop.
     """
     starts = np.atleast_1d(np.asarray(start_s_m, dtype=np.float64))
-    ends = starts + np.broadcast_to(np.asarray(window_m, dtype=np.float64), starts.shape)
+    ends = starts + np.asarray(window_m, dtype=np.float64)
     here = np.abs(np.interp(starts, preview_s_m, preview_curvature_1pm))
-    inside = (preview_s_m[None, :] >= starts[:, None]) & (preview_s_m[None, :] <= ends[:, None])
-    ahead = np.where(inside, np.abs(preview_curvature_1pm)[None, :], 0.0).max(axis=1, initial=0.0)
+    inside = (preview_s_m >= starts[:, None]) & (preview_s_m <= ends[:, None])
+    ahead = np.where(inside, np.abs(preview_curvature_1pm), 0.0).max(axis=1, initial=0.0)
     return np.asarray(np.maximum(here, ahead), dtype=np.float64)

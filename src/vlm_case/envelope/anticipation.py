@@ -68,15 +68,20 @@ def curve_speed_profile_mps(
     # 2. Beyond the preview the road goes on as it ends.
     # 3. Backwards: what braking over each segment can bring down to the next sample (a
     #    recursion, run on Python floats: a control step computes it for every solve).
+    #    The conditionals are min() and max() written out (the same results, NaN included).
     curves = curve_sq.tolist()
     segment_curvature = np.maximum(curvature[:-1], curvature[1:]).tolist()
     steps = np.diff(s).tolist()
+    budget_sq, sqrt = budget**2, math.sqrt
     allowed = curves[-1]
-    allowed_sq = [allowed] * len(curves)
+    allowed_sq = curves.copy()
     for j in range(len(curves) - 2, -1, -1):
         lateral = allowed * segment_curvature[j]
-        braking = share * math.sqrt(max(budget**2 - lateral**2, 0.0))
-        allowed = min(curves[j], allowed + 2.0 * braking * steps[j])
+        room = budget_sq - lateral**2
+        braking = share * sqrt(0.0 if room < 0.0 else room)
+        reach = allowed + 2.0 * braking * steps[j]
+        curve = curves[j]
+        allowed = reach if reach < curve else curve
         allowed_sq[j] = allowed
     return np.sqrt(np.asarray(allowed_sq, dtype=np.float64))
 
