@@ -367,6 +367,26 @@ def test_the_direct_step_meets_the_initial_state_even_when_hpipm_stops_early() -
     assert np.abs(result["g"][initial]).max() == 0.0
 
 
+def test_the_direct_call_refuses_inputs_of_the_wrong_length() -> None:
+    # The compiled call reads each input through a fixed buffer of its own length: a short
+    # or long vector is refused before C sees it (it used to read past the array's end).
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    problem = controller._problem
+    if not problem.solver.direct:
+        pytest.skip("no C compiler: the rti mode goes through conic")
+    x0, parameters = controller.problem_inputs(_observation(), SNOW)
+    guess = controller._initial_guess(x0)
+    bounds = {"lbx": problem.lbx, "ubx": problem.ubx, "lbg": problem.lbg, "ubg": problem.ubg}
+    good = problem.solver(x0=guess, p=parameters, **bounds)
+    for short in ({"x0": guess[:-1], "p": parameters}, {"x0": guess, "p": parameters[:-1]}):
+        with pytest.raises(ValueError, match="broadcast"):
+            problem.solver(**short, **bounds)
+    with pytest.raises(ValueError, match="broadcast"):
+        problem.solver(x0=guess, p=parameters, **{**bounds, "lbg": problem.lbg[:-1]})
+    again = problem.solver(x0=guess, p=parameters, **bounds)  # nothing was left behind
+    np.testing.assert_array_equal(again["x"], good["x"])
+
+
 def test_a_real_time_iteration_above_the_curve_speed_profile_brakes_as_it_asks() -> None:
     # 18 m/s on snow, 100 m before a curve of radius 50 m (sqrt(f_m mu g / kappa) = 9.1 m/s),
     # just under the profile here (18.35 m/s) but not after the actuator's lag:
