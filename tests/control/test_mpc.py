@@ -372,6 +372,7 @@ def test_the_direct_call_refuses_inputs_of_the_wrong_length() -> None:
     # or long vector is refused before C sees it (it used to read past the array's end).
     controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
     problem = controller._problem
+    assert isinstance(problem.solver, RealTimeIteration)
     if not problem.solver.direct:
         pytest.skip("no C compiler: the rti mode goes through conic")
     x0, parameters = controller.problem_inputs(_observation(), SNOW)
