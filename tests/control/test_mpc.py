@@ -379,9 +379,10 @@ def test_the_direct_call_refuses_inputs_of_the_wrong_length() -> None:
     guess = controller._initial_guess(x0)
     bounds = {"lbx": problem.lbx, "ubx": problem.ubx, "lbg": problem.lbg, "ubg": problem.ubg}
     good = problem.solver(x0=guess, p=parameters, **bounds)
-    for short in ({"x0": guess[:-1], "p": parameters}, {"x0": guess, "p": parameters[:-1]}):
+    longer = np.append(parameters, 0.0)
+    for wrong in ({"x0": guess[:-1], "p": parameters}, {"x0": guess, "p": longer}):
         with pytest.raises(ValueError, match="broadcast"):
-            problem.solver(**short, **bounds)
+            problem.solver(**wrong, **bounds)
     with pytest.raises(ValueError, match="broadcast"):
         problem.solver(x0=guess, p=parameters, **{**bounds, "lbg": problem.lbg[:-1]})
     again = problem.solver(x0=guess, p=parameters, **bounds)  # nothing was left behind
