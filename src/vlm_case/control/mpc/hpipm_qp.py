@@ -172,12 +172,11 @@ class DirectHpipm:
         # The inputs are copied into buffers of their own, whose addresses are taken once:
         # a copy checks each input's length and type, and costs less than converting every
         # argument on every call (asking an array for its address makes a ctypes object).
+        # :meth:`rows` uses the first two (w, p): every call copies all it reads.
         n_w, n_p, n_g = self.n_variables, n_parameters, self.n_rows
         self._inputs = tuple(np.zeros(size) for size in (n_w, n_p, n_w, n_w, n_g, n_g, n_g))
-        self._row_inputs = (np.zeros(n_w), np.zeros(n_p))
         outputs = (self._blocks, self._out, self._info)
         self._arguments = (self._handle, *map(_pointer, (*self._inputs, *outputs)))
-        self._row_arguments = (self._handle, *map(_pointer, self._row_inputs))
 
     def __del__(self) -> None:
         handle = getattr(self, "_handle", None)
@@ -239,9 +238,9 @@ class DirectHpipm:
     def rows(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The NLP's rows at ``w``."""
         g = np.zeros(self.n_rows)
-        self._row_inputs[0][:] = w
-        self._row_inputs[1][:] = p
-        if self._library.vc_rows(*self._row_arguments, _pointer(g)) < 0:
+        self._inputs[0][:] = w
+        self._inputs[1][:] = p
+        if self._library.vc_rows(*self._arguments[:3], _pointer(g)) < 0:
             raise RuntimeError("the NLP's rows could not be evaluated")
         return g
 
