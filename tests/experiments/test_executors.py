@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -12,9 +14,16 @@ import numpy as np
 import pytest
 
 from vlm_case.config import VlmCaseConfig
+from vlm_case.experiments import executors
 from vlm_case.experiments.executors import ExecutorKind, Outcome, execute
 from vlm_case.experiments.local_cluster import local_cluster
-from vlm_case.experiments.runs import RunRecord, RunSpec, execute_run, plan_user_scenarios
+from vlm_case.experiments.runs import (
+    RunFailure,
+    RunRecord,
+    RunSpec,
+    execute_run,
+    plan_user_scenarios,
+)
 from vlm_case.experiments.store import ResultStore
 from vlm_case.experiments.sweep import run_sweep
 from vlm_case.scenarios.scenario_file import load_scenarios
@@ -143,3 +152,41 @@ def test_a_sweep_summary_names_the_nodes_only_when_there_are_several() -> None:
     assert "runs per node" not in text({"local": 3})
     spread = text({"10.0.0.1 aaaaaaaa": 2, "10.0.0.2 bbbbbbbb": 1})
     assert "runs per node: 2 on 10.0.0.1 aaaaaaaa, 1 on 10.0.0.2 bbbbbbbb" in spread
+
+
+class _PoolThatBreaksOnce:
+    """Stands in for the process pool: answers each submitted run at once with a stand-in
+    record (nothing is driven), except that the second submission finds the pool broken (a
+    worker died after the last wait)."""
+
+    submissions = 0
+
+    def __init__(self, **_: object) -> None:
+        pass
+
+    def __enter__(self) -> _PoolThatBreaksOnce:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        pass
+
+    def submit(self, function: Callable[[RunSpec], object], spec: RunSpec) -> Future[object]:
+        del function  # nothing is driven
+        type(self).submissions += 1
+        if type(self).submissions == 2:
+            raise BrokenProcessPool("a child process terminated abruptly")
+        future: Future[object] = Future()
+        future.set_result(RunFailure(spec.key, "stand-in", ""))
+        return future
+
+
+def test_a_pool_found_broken_when_submitting_loses_no_run_and_runs_none_twice(
+    plan: list[RunSpec], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A worker killed between one run's end and the next submission used to end the sweep
+    # with BrokenProcessPool; the run not yet submitted goes to the next pool instead.
+    monkeypatch.setattr(_PoolThatBreaksOnce, "submissions", 0)
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", _PoolThatBreaksOnce)
+    outcomes = list(executors.run_local(plan, workers=2))
+    assert _PoolThatBreaksOnce.submissions == len(plan) + 1
+    assert sorted(o.spec.key for o in outcomes) == sorted(spec.key for spec in plan)

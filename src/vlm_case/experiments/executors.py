@@ -30,7 +30,7 @@ import logging
 import multiprocessing
 import os
 from collections.abc import Generator, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, NamedTuple
 
@@ -131,10 +131,18 @@ def _run_pool(
         pending: dict[Future[RunRecord | RunFailure], RunSpec] = {}
         try:
             while queue or pending:
+                broken = False
                 while queue and len(pending) < size:
                     spec = queue.popleft()
-                    pending[pool.submit(execute_run, spec)] = spec
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    try:
+                        pending[pool.submit(execute_run, spec)] = spec
+                    except BrokenProcessPool:  # a worker died since the last wait
+                        queue.appendleft(spec)  # this run never started
+                        broken = True
+                        break
+                # In a broken pool every run in flight ends (with a result, or with the
+                # break): wait for all of them, keep what finished, and hand back the rest.
+                done, _ = wait(pending, return_when=ALL_COMPLETED if broken else FIRST_COMPLETED)
                 lost = []
                 for future in done:  # the runs that finished are kept, even in a break
                     spec = pending.pop(future)
@@ -144,7 +152,7 @@ def _run_pool(
                         lost.append(spec)
                         continue
                     yield Outcome(spec, result, LOCAL)
-                if lost:
+                if lost or broken:
                     lost += pending.values()
                     pending.clear()
                     return lost
