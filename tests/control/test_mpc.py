@@ -189,11 +189,14 @@ def test_solver_modes_agree_on_the_converged_problem(
     ("observation", "theta", "circle_cap", "accel_tol", "steer_tol"),
     [
         (_observation(), DRY, 0.0, 1e-6, 1e-6),
+        # Behind a lead, to the QP's own accuracy: each step's QP stops at HPIPM's tolerance
+        # (1e-3 on its residuals; rti.DIRECT_QP_OPTIONS), which leaves the fixed point
+        # 2.1e-5 m/s^2 off (it was within 1e-6 at 1e-5).
         (
             _observation(lead_valid=True, gap_m=45.0, lead_speed_mps=18.0),
             EnvelopeParameters(0.8, 0.5),
             0.0,
-            1e-6,
+            1e-4,
             1e-6,
         ),
         # On snow the friction circle is active. The default (cost-only Gauss-Newton) RTI
@@ -312,18 +315,22 @@ def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
     ids=["offset on snow", "lead ahead", "snowy curve"],
 )
 def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
-    observation: Observation, theta: EnvelopeParameters
+    observation: Observation, theta: EnvelopeParameters, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # The rti mode calls HPIPM directly (compiled stage blocks); interpreted, it goes through
-    # CasADi's conic interface. Both solve one QP, so the steps and multipliers agree to the
-    # QP's tolerance, and each step meets the linear rows the controller checks it by (the
-    # initial state and the steering rate).
+    # CasADi's conic interface. Both solve one QP, so with HPIPM's options the same the steps
+    # and multipliers agree to the QP's tolerance, and each step meets the linear rows the
+    # controller checks it by (the initial state and the steering rate).
     from vlm_case.codegen import CompileMode
+    from vlm_case.control.mpc import rti
+    from vlm_case.control.mpc.problem import build_problem
 
-    results = []
-    for mode in (CompileMode.COMPILED, CompileMode.INTERPRETED):
+    def step(mode: CompileMode) -> tuple[Any, dict[str, np.ndarray]]:
         controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
-        problem = controller._problem
+        # A problem of its own: the controllers share one per configuration, built with
+        # the options in force when first asked for.
+        problem = build_problem(controller.config, controller.envelope, True)
+        controller._problem = problem
         assert controller.compiled is (mode is CompileMode.COMPILED)
         assert isinstance(problem.solver, RealTimeIteration)
         assert problem.solver.direct is (mode is CompileMode.COMPILED)
@@ -340,13 +347,21 @@ def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
         excess = np.maximum(problem.lbg - result["g"], result["g"] - problem.ubg)
         assert float(excess[rows].max()) < 1e-6
         assert all(np.isfinite(value).all() for value in result.values())
-        results.append(result)
-    direct, conic = results
+        return problem, result
+
+    _, shipped = step(CompileMode.COMPILED)
+    monkeypatch.setattr(rti, "DIRECT_QP_OPTIONS", (rti.QP_TOLERANCE, 10.0))
+    (_, direct), (_, conic) = step(CompileMode.COMPILED), step(CompileMode.INTERPRETED)
     np.testing.assert_allclose(direct["x"], conic["x"], atol=1e-3)
     np.testing.assert_allclose(direct["g"], conic["g"], atol=1e-3)
     for name in ("lam_x", "lam_g"):
         scale = 1.0 + np.abs(conic[name])
         assert float(np.max(np.abs(direct[name] - conic[name]) / scale)) < 1e-2, name
+    # The shipped options (a looser tolerance, a larger mu0) move the first action little.
+    # (Measured: the first action within 5e-8, the plan within 1.2e-3.)
+    assert shipped["x"][NX] == pytest.approx(conic["x"][NX], abs=1e-3)
+    assert shipped["x"][NX + 1] == pytest.approx(conic["x"][NX + 1], abs=1e-4)
+    np.testing.assert_allclose(shipped["x"], conic["x"], atol=1e-2)
 
 
 def test_the_direct_step_meets_the_initial_state_even_when_hpipm_stops_early() -> None:

@@ -3,10 +3,10 @@ the package was reorganised, and configurations saved by earlier runs still load
 
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
-were. The pinned values below were computed at RESULTS_VERSION 4, when the ``rti`` mode began
-to call HPIPM directly and became the default solver (the version 1 pins, of 61d082a before
-the layout changed, held through the reorganisation); a deliberate change of what a run
-records bumps ``RESULTS_VERSION`` and these pins with it.
+were. The pinned values below were computed at RESULTS_VERSION 5, when the ``rti`` mode's
+HPIPM took a looser tolerance and a larger initial barrier parameter (the version 1 pins, of
+61d082a before the layout changed, held through the reorganisation); a deliberate change of
+what a run records bumps ``RESULTS_VERSION`` and these pins with it.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "6005c77d7148777a4960e256", "7b64d202a4673f59"),
-    "reproduce_quick": (76, "047d9ec51ef481e6ed8845cb", "8b31771922d9d644"),
-    "perception": (684, "c70b6ab74496b05ada987e3e", "bf10022bd51e52fb"),
-    "transitions": (144, "cae409c5e2f1d832a409207c", "97577888d42d9e15"),
-    "friction": (168, "491e751358f7d2294aae8974", "a03322e8eb79bd26"),
+    "reproduce": (846, "8d4aa0c25be0b3f99e81783f", "8ae6afcad8d50e3c"),
+    "reproduce_quick": (76, "96cede0f85341175a001e734", "79bc93c82a5f5c75"),
+    "perception": (684, "0ccd4b443e2d837c6702a422", "f3a1a187221537a5"),
+    "transitions": (144, "4312207247e1be28d5673293", "4c599c4c1fadf718"),
+    "friction": (168, "7e35110b015f5799e62ced7c", "b4f9e2e189ca1cea"),
 }
 
 
@@ -47,7 +47,7 @@ def _planned_keys(plan: str) -> list[str]:
 
 @pytest.mark.parametrize("plan", sorted(PINNED))
 def test_the_planned_run_keys_are_those_of_before(plan: str) -> None:
-    assert RESULTS_VERSION == 4  # the pins belong to this version
+    assert RESULTS_VERSION == 5  # the pins belong to this version
     keys = _planned_keys(plan)
     runs, first, digest = PINNED[plan]
     assert len(keys) == runs

@@ -30,7 +30,7 @@ from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
 from vlm_case.validation import check_seeds, json_safe, to_plain
 
-RESULTS_VERSION = 4
+RESULTS_VERSION = 5
 """Bumped whenever a change of the simulator, controllers or metrics changes what a run
 records; it is part of every run's key, so a store never mixes results of two versions.
 
@@ -46,7 +46,12 @@ iteration); a run whose backup fires can differ from version 2's.
 4: the ``rti`` mode calls HPIPM directly (:mod:`vlm_case.control.mpc.hpipm_qp`), the initial
 state's step folded into stage 0; its steps differ from version 3's where HPIPM stopped at
 its iteration cap. fatrop and IPOPT runs record what they recorded at version 3 (their RTI
-backup still goes through CasADi's conic interface)."""
+backup still goes through CasADi's conic interface).
+
+5: the ``rti`` mode's HPIPM exits at residuals of 1e-3 instead of 1e-5 and starts from a
+barrier parameter ``mu0`` of 100 instead of HPIPM's 10 (:data:`~vlm_case.control.mpc.rti.
+DIRECT_QP_OPTIONS`), about a fifth fewer interior-point iterations; its steps move within
+HPIPM's tolerance. fatrop and IPOPT runs record what they recorded at versions 3 and 4."""
 
 
 @dataclass(frozen=True)

@@ -79,11 +79,12 @@ void vc_qp_free(vc_qp *s) {
 }
 
 /* A solver for one QP structure. idxbx and idxbu hold each stage's box indices, concatenated.
- * mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (HPIPM's enum). Returns NULL when out of
+ * mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (HPIPM's enum); tolerance: on each of
+ * HPIPM's four residuals; mu0: its initial barrier parameter. Returns NULL when out of
  * memory. */
 vc_qp *vc_qp_create(int n, const int *nx, const int *nu, const int *nbx, const int *nbu,
                     const int *ng, const int *idxbx, const int *idxbu, int mode, int iter_max,
-                    double tolerance, int warm_start) {
+                    double tolerance, double mu0, int warm_start) {
     int k, widest = 1, offset_x = 0, offset_u = 0;
     vc_qp *s = calloc(1, sizeof(vc_qp));
     if (s == NULL) return NULL;
@@ -151,6 +152,7 @@ vc_qp *vc_qp_create(int n, const int *nx, const int *nu, const int *nbx, const i
     d_ocp_qp_ipm_arg_set_tol_eq(&tolerance, &s->arg);
     d_ocp_qp_ipm_arg_set_tol_ineq(&tolerance, &s->arg);
     d_ocp_qp_ipm_arg_set_tol_comp(&tolerance, &s->arg);
+    d_ocp_qp_ipm_arg_set_mu0(&mu0, &s->arg);
     d_ocp_qp_ipm_arg_set_warm_start(&warm_start, &s->arg);
     s->memory[4] = malloc(d_ocp_qp_ipm_ws_memsize(&s->dim, &s->arg));
     if (!s->memory[4]) {

@@ -124,14 +124,14 @@ class DirectHpipm:
         library: ctypes.CDLL,
         layout: OcpLayout,
         sizes: tuple[int, int, int, int],
-        qp_options: tuple[str, int, float],
+        qp_options: tuple[str, int, float, float],
     ) -> None:
         self._library = library
         self._close = _ctypes.dlclose  # kept: __del__ may run while the interpreter exits
         self._layout = layout
         self._scatter = _Scatter.of(layout)
         self.n_variables, n_parameters, self.n_rows, n_blocks = sizes
-        mode, iter_max, tolerance = qp_options
+        mode, iter_max, tolerance, mu0 = qp_options
         dims = layout.dimensions()
         ints = [(ctypes.c_int * len(dims[name]))(*dims[name]) for name in dims]
         box_x = [i for b in layout.box_x for i in b.tolist()]
@@ -143,6 +143,7 @@ class DirectHpipm:
             *[pointer] * 7,
             ctypes.c_int,
             ctypes.c_int,
+            ctypes.c_double,
             ctypes.c_double,
             ctypes.c_int,
         ]
@@ -159,6 +160,7 @@ class DirectHpipm:
             QP_MODES.index(mode),
             iter_max,
             tolerance,
+            mu0,
             1,
         )
         if not handle:
@@ -251,10 +253,14 @@ def _hpipm_folder() -> Path:
 
 
 def load_direct_hpipm(
-    layout: OcpLayout, blocks: ca.Function, rows: ca.Function, qp_options: tuple[str, int, float]
+    layout: OcpLayout,
+    blocks: ca.Function,
+    rows: ca.Function,
+    qp_options: tuple[str, int, float, float],
 ) -> DirectHpipm:
     """``blocks`` and ``rows`` generated to C with ``hpipm_qp.c``, compiled (cached) against
-    CasADi's HPIPM. ``qp_options``: HPIPM's mode, iteration cap and tolerance.
+    CasADi's HPIPM. ``qp_options``: HPIPM's mode, iteration cap, tolerance and initial
+    barrier parameter ``mu0``.
 
     Raises:
         CompileError: no compiler, a failed build, or HPIPM's library or headers missing

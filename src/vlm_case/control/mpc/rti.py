@@ -50,7 +50,16 @@ complementarity). With HPIPM's own defaults (1e-8 in speed mode) 770 of the 1,29
 ``bench mpc`` replay ran to the iteration cap; at 1e-5, 110 did (mean 8.8 iterations instead
 of 11.7), with the same fallbacks and the same actions to 1e-4 m/s^2 on average, far inside
 the error of the linearisation a real-time iteration makes anyway. A module constant, not a
-configuration field: a new field would change the key of every stored run."""
+configuration field: a new field would change the key of every stored run. It is the
+``conic`` path's (fatrop's RTI backup, and ``rti`` without a compiler)."""
+
+DIRECT_QP_OPTIONS = (1e-3, 100.0)
+"""HPIPM's tolerance and initial barrier parameter ``mu0`` on the direct path (``rti`` with a
+compiler; results version 5; HPIPM's own ``mu0`` is 10). On the 1,296 QPs of the ``bench mpc``
+replay, against 1e-5 and 10: 6.70 interior-point iterations on average instead of 8.53, the
+same 13 QPs at the cap, and the first action within 4.5e-3 m/s^2 and 1.8e-4 rad wherever both
+converged. A warm start from the previous QP's solution was measured and not taken (design
+notes, "Solvers")."""
 
 QP_RESIDUALS = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
 
@@ -256,7 +265,7 @@ def _direct(config: MpcConfig, structure: RtiStructure) -> DirectHpipm:
         config.horizon_steps, structure.names, structure.stages, bounds, terms[3], terms[0]
     )
     blocks = ocp_blocks(layout, terms, structure.decision, structure.parameters)
-    options = (config.qp_mode, config.qp_max_iterations, QP_TOLERANCE)
+    options = (config.qp_mode, config.qp_max_iterations, *DIRECT_QP_OPTIONS)
     return load_direct_hpipm(layout, blocks, _rows(structure), options)
 
 
