@@ -325,7 +325,7 @@ def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
     from vlm_case.control.mpc import rti
     from vlm_case.control.mpc.problem import build_problem
 
-    def step(mode: CompileMode) -> tuple[Any, dict[str, np.ndarray]]:
+    def step(mode: CompileMode) -> dict[str, np.ndarray]:
         controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
         # A problem of its own: the controllers share one per configuration, built with
         # the options in force when first asked for.
@@ -347,11 +347,11 @@ def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
         excess = np.maximum(problem.lbg - result["g"], result["g"] - problem.ubg)
         assert float(excess[rows].max()) < 1e-6
         assert all(np.isfinite(value).all() for value in result.values())
-        return problem, result
+        return result
 
-    _, shipped = step(CompileMode.COMPILED)
+    shipped = step(CompileMode.COMPILED)
     monkeypatch.setattr(rti, "DIRECT_QP_OPTIONS", (rti.QP_TOLERANCE, 10.0))
-    (_, direct), (_, conic) = step(CompileMode.COMPILED), step(CompileMode.INTERPRETED)
+    direct, conic = step(CompileMode.COMPILED), step(CompileMode.INTERPRETED)
     np.testing.assert_allclose(direct["x"], conic["x"], atol=1e-3)
     np.testing.assert_allclose(direct["g"], conic["g"], atol=1e-3)
     for name in ("lam_x", "lam_g"):
