@@ -188,10 +188,10 @@ def test_solver_modes_agree_on_the_converged_problem(
 @pytest.mark.parametrize(
     ("observation", "theta", "circle_cap", "accel_tol", "steer_tol"),
     [
-        (_observation(), DRY, 0.0, 1e-6, 1e-6),
-        # Behind a lead, to the QP's own accuracy: each step's QP stops at HPIPM's tolerance
-        # (1e-3 on its residuals; rti.DIRECT_QP_OPTIONS), which leaves the fixed point
-        # 2.1e-5 m/s^2 off (it was within 1e-6 at 1e-5).
+        # To the QP's own accuracy: each step's QP stops at its solver's tolerance (1e-3 on
+        # its residuals; rti.DIRECT_QP_OPTIONS), which leaves the fixed point off by
+        # 2.8e-5 m/s^2 on the free road and 2.1e-5 behind a lead (within 1e-6 at 1e-5).
+        (_observation(), DRY, 0.0, 1e-4, 1e-6),
         (
             _observation(lead_valid=True, gap_m=45.0, lead_speed_mps=18.0),
             EnvelopeParameters(0.8, 0.5),
@@ -314,23 +314,27 @@ def test_an_over_budget_solve_gives_the_fallback_when_enforced() -> None:
     ],
     ids=["offset on snow", "lead ahead", "snowy curve"],
 )
-def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
+def test_the_direct_step_is_the_conic_step_and_meets_its_linear_rows(
     observation: Observation, theta: EnvelopeParameters, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # The rti mode calls HPIPM directly (compiled stage blocks); interpreted, it goes through
-    # CasADi's conic interface. Both solve one QP, so with HPIPM's options the same the steps
-    # and multipliers agree to the QP's tolerance, and each step meets the linear rows the
+    # The rti mode calls a compiled QP solver directly (ocp_ipm, or HPIPM); interpreted, it
+    # goes through CasADi's conic interface to HPIPM. All solve one QP, so at one tolerance
+    # the steps and multipliers agree to it, and each step meets the linear rows the
     # controller checks it by (the initial state and the steering rate).
     from vlm_case.codegen import CompileMode
     from vlm_case.control.mpc import rti
     from vlm_case.control.mpc.problem import build_problem
 
+    # Made before any patch: the controllers share one problem per configuration, built with
+    # the options in force when first asked for, so each step builds a problem of its own.
+    controllers = {
+        mode: make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
+        for mode in (CompileMode.COMPILED, CompileMode.INTERPRETED)
+    }
+
     def step(mode: CompileMode) -> dict[str, np.ndarray]:
-        controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, compile_mode=mode))
-        # A problem of its own: the controllers share one per configuration, built with
-        # the options in force when first asked for.
+        controller = controllers[mode]
         problem = build_problem(controller.config, controller.envelope, True)
-        controller._problem = problem
         assert controller.compiled is (mode is CompileMode.COMPILED)
         assert isinstance(problem.solver, RealTimeIteration)
         assert problem.solver.direct is (mode is CompileMode.COMPILED)
@@ -349,25 +353,31 @@ def test_the_direct_hpipm_step_is_the_conic_step_and_meets_its_linear_rows(
         assert all(np.isfinite(value).all() for value in result.values())
         return result
 
+    def assert_same_step(found: dict[str, np.ndarray], conic: dict[str, np.ndarray]) -> None:
+        np.testing.assert_allclose(found["x"], conic["x"], atol=1e-3)
+        np.testing.assert_allclose(found["g"], conic["g"], atol=1e-3)
+        for name in ("lam_x", "lam_g"):
+            scale = 1.0 + np.abs(conic[name])
+            assert float(np.max(np.abs(found[name] - conic[name]) / scale)) < 1e-2, name
+
+    assert rti.DIRECT_QP_SOLVER == "ocp_ipm"
     shipped = step(CompileMode.COMPILED)
-    monkeypatch.setattr(rti, "DIRECT_QP_OPTIONS", (rti.QP_TOLERANCE, 10.0))
-    direct, conic = step(CompileMode.COMPILED), step(CompileMode.INTERPRETED)
-    np.testing.assert_allclose(direct["x"], conic["x"], atol=1e-3)
-    np.testing.assert_allclose(direct["g"], conic["g"], atol=1e-3)
-    for name in ("lam_x", "lam_g"):
-        scale = 1.0 + np.abs(conic[name])
-        assert float(np.max(np.abs(direct[name] - conic[name]) / scale)) < 1e-2, name
-    # The shipped options (a looser tolerance, a larger mu0) move the first action little.
-    # (Measured: the first action within 5e-8, the plan within 1.2e-3.)
+    conic = step(CompileMode.INTERPRETED)
+    tight = {name: (rti.QP_TOLERANCE, mu0) for name, (_, mu0) in rti.DIRECT_QP_OPTIONS.items()}
+    monkeypatch.setattr(rti, "DIRECT_QP_OPTIONS", tight)
+    assert_same_step(step(CompileMode.COMPILED), conic)
+    monkeypatch.setattr(rti, "DIRECT_QP_SOLVER", "hpipm")
+    assert_same_step(step(CompileMode.COMPILED), conic)
+    # The shipped tolerance (1e-3) moves the first action little.
     assert shipped["x"][NX] == pytest.approx(conic["x"][NX], abs=1e-3)
     assert shipped["x"][NX + 1] == pytest.approx(conic["x"][NX + 1], abs=1e-4)
     np.testing.assert_allclose(shipped["x"], conic["x"], atol=1e-2)
 
 
-def test_the_direct_step_meets_the_initial_state_even_when_hpipm_stops_early() -> None:
+def test_the_direct_step_meets_the_initial_state_even_when_its_qp_stops_early() -> None:
     # Cold-started too fast into a snowy curve, this QP needs more interior-point iterations
     # than the cap allows through conic; the direct call folds the initial state's step into
-    # stage 0, so the step keeps the measured state exactly whatever HPIPM does.
+    # stage 0, so the step keeps the measured state exactly whatever its QP solver does.
     controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI, qp_max_iterations=3))
     problem = controller._problem
     observation = _observation(preview_curvature_1pm=np.full_like(PREVIEW, 0.02), speed_mps=22.0)
@@ -432,7 +442,7 @@ def test_a_real_time_iteration_above_the_curve_speed_profile_brakes_as_it_asks()
     assert start.accel_mps2 == pytest.approx(controller.config.accel_max_mps2)
 
 
-def test_without_a_compiled_hpipm_call_the_rti_mode_goes_through_conic(
+def test_without_a_compiled_qp_solver_the_rti_mode_goes_through_conic(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import vlm_case.control.mpc.rti as rti

@@ -3,8 +3,8 @@ the package was reorganised, and configurations saved by earlier runs still load
 
 A key digests a run's scenario, resolved configuration (by field name) and seed with
 ``RESULTS_VERSION``, so a store finds its runs again only while all of these stay as they
-were. The pinned values below were computed at RESULTS_VERSION 5, when the ``rti`` mode's
-HPIPM took a looser tolerance and a larger initial barrier parameter (the version 1 pins, of
+were. The pinned values below were computed at RESULTS_VERSION 6, when the ``rti`` mode's
+QPs went to its own interior-point solver instead of HPIPM (the version 1 pins, of
 61d082a before the layout changed, held through the reorganisation); a deliberate change of
 what a run records bumps ``RESULTS_VERSION`` and these pins with it.
 """
@@ -26,11 +26,11 @@ DATA = Path(__file__).parent.parent / "data"
 
 PINNED: dict[str, tuple[int, str, str]] = {
     # plan: (runs, first key, SHA-256 prefix of all keys joined by spaces, in plan order)
-    "reproduce": (846, "8d4aa0c25be0b3f99e81783f", "8ae6afcad8d50e3c"),
-    "reproduce_quick": (76, "96cede0f85341175a001e734", "79bc93c82a5f5c75"),
-    "perception": (684, "0ccd4b443e2d837c6702a422", "f3a1a187221537a5"),
-    "transitions": (144, "4312207247e1be28d5673293", "4c599c4c1fadf718"),
-    "friction": (168, "7e35110b015f5799e62ced7c", "b4f9e2e189ca1cea"),
+    "reproduce": (846, "be91d9e2c667a2ab022c6644", "6b657589f7a190c9"),
+    "reproduce_quick": (76, "833a5381e163f9d5baa2907f", "b416d9f32cebd3d8"),
+    "perception": (684, "4838d9ee9e0847703960f816", "0b267dcb236148e8"),
+    "transitions": (144, "2dee89bd01f0aec68d2f16a1", "57b85a6e3484cad6"),
+    "friction": (168, "6c6b392b8a6703988e0a2e75", "2a8bca6570749308"),
 }
 
 
@@ -47,7 +47,7 @@ def _planned_keys(plan: str) -> list[str]:
 
 @pytest.mark.parametrize("plan", sorted(PINNED))
 def test_the_planned_run_keys_are_those_of_before(plan: str) -> None:
-    assert RESULTS_VERSION == 5  # the pins belong to this version
+    assert RESULTS_VERSION == 6  # the pins belong to this version
     keys = _planned_keys(plan)
     runs, first, digest = PINNED[plan]
     assert len(keys) == runs

@@ -30,7 +30,7 @@ from vlm_case.scenarios.paper import GROUP_CONTROLLERS, Group
 from vlm_case.sim.route import Route
 from vlm_case.validation import check_seeds, json_safe, to_plain
 
-RESULTS_VERSION = 5
+RESULTS_VERSION = 6
 """Bumped whenever a change of the simulator, controllers or metrics changes what a run
 records; it is part of every run's key, so a store never mixes results of two versions.
 
@@ -51,7 +51,13 @@ backup still goes through CasADi's conic interface).
 5: the ``rti`` mode's HPIPM exits at residuals of 1e-3 instead of 1e-5 and starts from a
 barrier parameter ``mu0`` of 100 instead of HPIPM's 10 (:data:`~vlm_case.control.mpc.rti.
 DIRECT_QP_OPTIONS`), about a fifth fewer interior-point iterations; its steps move within
-HPIPM's tolerance. fatrop and IPOPT runs record what they recorded at versions 3 and 4."""
+HPIPM's tolerance. fatrop and IPOPT runs record what they recorded at versions 3 and 4.
+
+6: the ``rti`` mode's QPs are solved by the interior-point method of
+:mod:`vlm_case.control.mpc.ocp_ipm` (the slacks eliminated before its Riccati recursion)
+instead of HPIPM, to the same tolerance of 1e-3; its steps move within that tolerance, and it
+converges on QPs where HPIPM stopped at its iteration cap. fatrop and IPOPT runs record what
+they recorded at versions 3 to 5."""
 
 
 @dataclass(frozen=True)

@@ -133,7 +133,7 @@ class OcpLayout:
 
     def check(self, jacobian: Any, hessian: Any) -> None:
         """Raise :class:`StructureError` where a row or the Hessian leaves its stage."""
-        columns_of = _columns_by_row(jacobian.sparsity())
+        columns_of = columns_by_row(jacobian.sparsity())
         for k in range(self.horizon + 1):
             own = set(self.stage_variables(k).tolist())
             for i in self.rows[k].tolist() + (self.initial.tolist() if k == 0 else []):
@@ -163,7 +163,7 @@ class OcpLayout:
         }
 
 
-def _columns_by_row(sparsity: Any) -> list[set[int]]:
+def columns_by_row(sparsity: Any) -> list[set[int]]:
     rows, columns = sparsity.get_triplet()
     found: list[set[int]] = [set() for _ in range(sparsity.size1())]
     for row, column in zip(rows, columns, strict=True):

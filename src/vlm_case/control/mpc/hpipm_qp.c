@@ -1,4 +1,5 @@
-/* The real-time iteration's QP, handed straight to HPIPM's OCP solver.
+/* The real-time iteration's QP, handed straight to a compiled solver: HPIPM's OCP solver or,
+ * where the library is built with it (VC_OCP_IPM), the interior-point solver of ocp_ipm.c.
  *
  * Part of vlm-case (see vlm_case/control/mpc/hpipm_qp.py, which builds, compiles and calls
  * this file). HPIPM (BSD 2-clause, G. Frison) and BLASFEO ship with CasADi's wheel; this file
@@ -45,6 +46,7 @@ typedef struct {
     double **fn_res;
     long long *fn_iw;
     double *fn_w;
+    void *ipm; /* ocp_ipm.c's solver, which then solves every QP in HPIPM's place */
 } vc_qp;
 
 static int *copy_ints(const int *values, int count) {
@@ -56,6 +58,9 @@ static int *copy_ints(const int *values, int count) {
 void vc_qp_free(vc_qp *s) {
     int k;
     if (s == NULL) return;
+#ifdef VC_OCP_IPM
+    vc_ipm_free(s->ipm);
+#endif
     for (k = 0; k < 5; ++k) free(s->memory[k]);
     if (s->idxbx != NULL)
         for (k = 0; k <= s->n; ++k) free(s->idxbx[k]);
@@ -79,12 +84,14 @@ void vc_qp_free(vc_qp *s) {
 }
 
 /* A solver for one QP structure. idxbx and idxbu hold each stage's box indices, concatenated.
- * mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (HPIPM's enum); tolerance: on each of
- * HPIPM's four residuals; mu0: its initial barrier parameter. Returns NULL when out of
- * memory. */
+ * mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (HPIPM's enum); tolerance: on each of the
+ * four residuals; mu0: the initial barrier parameter. eliminated: NULL for HPIPM, else the
+ * controls ocp_ipm.c eliminates (its vc_ipm_create), which then solves the QPs (mode unused).
+ * Returns NULL when out of memory or when ocp_ipm.c was not built for these sizes. */
 vc_qp *vc_qp_create(int n, const int *nx, const int *nu, const int *nbx, const int *nbu,
                     const int *ng, const int *idxbx, const int *idxbu, int mode, int iter_max,
-                    double tolerance, double mu0, int warm_start) {
+                    double tolerance, double mu0, const int *eliminated) {
+    int warm_start = 1; /* HPIPM starts from the zero step (the primal guess it is given) */
     int k, widest = 1, offset_x = 0, offset_u = 0;
     vc_qp *s = calloc(1, sizeof(vc_qp));
     if (s == NULL) return NULL;
@@ -163,6 +170,16 @@ vc_qp *vc_qp_create(int n, const int *nx, const int *nu, const int *nbx, const i
     for (k = 0; k <= n; ++k) {
         d_ocp_qp_set_idxbx(k, s->idxbx[k], &s->qp);
         d_ocp_qp_set_idxbu(k, s->idxbu[k], &s->qp);
+    }
+    if (eliminated != NULL) {
+#ifdef VC_OCP_IPM
+        s->ipm = vc_ipm_create(n, nx, nu, nbx, nbu, ng, idxbx, idxbu, eliminated, iter_max,
+                               tolerance, mu0);
+#endif
+        if (s->ipm == NULL) {
+            vc_qp_free(s);
+            return NULL;
+        }
     }
     return s;
 }
@@ -303,6 +320,9 @@ int vc_rti_qp(vc_qp *s, const double *w, const double *p, const double *lbx, con
     s->fn_arg[6] = lam_g;
     s->fn_res[0] = blocks;
     if (rti_ocp_blocks(s->fn_arg, s->fn_res, (casadi_int *)s->fn_iw, s->fn_w, 0) != 0) return -2;
+#ifdef VC_OCP_IPM
+    if (s->ipm != NULL) return vc_ipm_solve(s->ipm, blocks, out, info);
+#endif
     return vc_qp_solve(s, blocks, out, info);
 }
 

@@ -1,17 +1,21 @@
-"""The real-time iteration's QP straight into HPIPM, without CasADi's ``conic`` plugin.
+"""The real-time iteration's QP straight into a compiled solver, without CasADi's ``conic``.
 
-That plugin is general: on every call it allocates HPIPM's five structures (dimensions, QP,
-solution, arguments, workspace) afresh and cuts the stage matrices out of CasADi's sparse
-ones. On the MPC's 20-stage QP that was 0.41 ms with zero interior-point iterations, of a
-1.28 ms median solve (``bench mpc`` replay, 2-core machine). Here the stage blocks of
-:func:`~.hpipm_layout.ocp_blocks` and the NLP's rows are generated to C together with
-``hpipm_qp.c`` (beside this file), which keeps HPIPM's structures for the life of the
-problem; the library is compiled once with the system C compiler against the HPIPM and
+The solver is the interior-point method of ``ocp_ipm.c`` (:mod:`.ocp_ipm`: it eliminates the
+MPC's slacks before its Riccati recursion) or HPIPM's OCP solver; both read the same stage
+blocks and answer in the same layout.
+
+CasADi's ``conic`` plugin is general: on every call it allocates HPIPM's five structures
+(dimensions, QP, solution, arguments, workspace) afresh and cuts the stage matrices out of
+CasADi's sparse ones. On the MPC's 20-stage QP that was 0.41 ms with zero interior-point
+iterations, of a 1.28 ms median solve (``bench mpc`` replay, 2-core machine). Here the stage
+blocks of :func:`~.hpipm_layout.ocp_blocks` and the NLP's rows are generated to C together
+with ``hpipm_qp.c`` (beside this file), which keeps the solver's structures for the life of
+the problem; the library is compiled once with the system C compiler against the HPIPM and
 BLASFEO in CasADi's wheel and cached like the MPC's other compiled code.
 
 The QP is the one the ``conic`` path solves (the same Hessian, gradient, rows and bounds;
 only the initial state's fixed step is folded into stage 0), so the step is the same to
-HPIPM's tolerance. A test checks the two paths against each other.
+the solvers' tolerance. A test checks the two paths against each other.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 from vlm_case.codegen import CompileError, load_compiled
 from vlm_case.control.mpc.hpipm_layout import OcpLayout
 from vlm_case.control.mpc.layout import NU, NX
+from vlm_case.control.mpc.ocp_ipm import solver_sizes
 
 QP_MODES = ("speed_abs", "speed", "balance", "robust")
 """HPIPM's modes, in the order of its ``enum hpipm_mode``."""
@@ -109,8 +114,8 @@ def _pointer(values: np.ndarray) -> int:
     return int(values.ctypes.data)
 
 
-class DirectHpipm:
-    """One problem's compiled QP data and HPIPM solver (``hpipm_qp.c``), called by ctypes.
+class DirectQp:
+    """One problem's compiled QP data and QP solver (``hpipm_qp.c``), called by ctypes.
 
     :meth:`qp` evaluates the blocks at ``w`` and solves the QP; it returns the step, the
     bound and row multipliers in CasADi's sign convention (as ``conic`` returns them),
@@ -125,6 +130,7 @@ class DirectHpipm:
         layout: OcpLayout,
         sizes: tuple[int, int, int, int],
         qp_options: tuple[str, int, float, float],
+        eliminated: list[int] | None,
     ) -> None:
         self._library = library
         self._close = _ctypes.dlclose  # kept: __del__ may run while the interpreter exits
@@ -145,7 +151,7 @@ class DirectHpipm:
             ctypes.c_int,
             ctypes.c_double,
             ctypes.c_double,
-            ctypes.c_int,
+            pointer,
         ]
         library.vc_rti_qp.restype = ctypes.c_int
         library.vc_rti_qp.argtypes = [pointer] * 11
@@ -161,10 +167,10 @@ class DirectHpipm:
             iter_max,
             tolerance,
             mu0,
-            1,
+            None if eliminated is None else (ctypes.c_int * len(eliminated))(*eliminated),
         )
         if not handle:
-            raise MemoryError("HPIPM's workspace could not be allocated")
+            raise MemoryError("the QP solver's workspace could not be allocated")
         self._handle = pointer(handle)
         self._blocks = np.zeros(n_blocks)
         tail = 2 * NX + NU * NX + NX * NX + NX * len(layout.rows[0])
@@ -252,19 +258,22 @@ def _hpipm_folder() -> Path:
     return Path(ca.__file__).parent
 
 
-def load_direct_hpipm(
+def load_direct_qp(
     layout: OcpLayout,
     blocks: ca.Function,
     rows: ca.Function,
     qp_options: tuple[str, int, float, float],
-) -> DirectHpipm:
+    eliminated: list[int] | None = None,
+) -> DirectQp:
     """``blocks`` and ``rows`` generated to C with ``hpipm_qp.c``, compiled (cached) against
-    CasADi's HPIPM. ``qp_options``: HPIPM's mode, iteration cap, tolerance and initial
-    barrier parameter ``mu0``.
+    CasADi's HPIPM, and with ``eliminated`` (:func:`.ocp_ipm.eliminated_controls`) also
+    ``ocp_ipm.c``, which then solves the QPs. ``qp_options``: HPIPM's mode, the iteration
+    cap, the tolerance and the initial barrier parameter ``mu0``.
 
     Raises:
         CompileError: no compiler, a failed build, or HPIPM's library or headers missing
             from CasADi's wheel.
+        StructureError: ``eliminated`` leaves stages with different numbers of controls.
     """
     folder = _hpipm_folder()
     if not (folder / "include" / "hpipm_d_ocp_qp_ipm.h").is_file():
@@ -272,15 +281,22 @@ def load_direct_hpipm(
     if not list(folder.glob("libhpipm.so*")) or not list(folder.glob("libblasfeo.so*")):
         raise CompileError(f"HPIPM's library is not in {folder}")
 
+    here = resources.files("vlm_case.control.mpc")
+    ours = "\n#define VC_CASADI_FUNCTIONS\n" + here.joinpath("hpipm_qp.c").read_text("utf-8")
+    if eliminated is not None:
+        nx, nu, kept = solver_sizes(layout, eliminated)
+        defines = f"#define VC_NX {nx}\n#define VC_NU {nu}\n#define VC_NR {kept}\n"
+        ipm = here.joinpath("ocp_ipm.c").read_text("utf-8")
+        ours = f"\n{defines}{ipm}\n#define VC_OCP_IPM\n{ours}"
+
     def generate(scratch: Path) -> Path:
         generator = ca.CodeGenerator("rti_hpipm.c", {"with_header": False})
         generator.add(blocks)
         generator.add(rows)
         generator.generate(f"{scratch}{os.sep}")
         source = scratch / "rti_hpipm.c"
-        ours = resources.files("vlm_case.control.mpc").joinpath("hpipm_qp.c").read_text("utf-8")
         with source.open("a", encoding="utf-8") as handle:
-            handle.write("\n#define VC_CASADI_FUNCTIONS\n" + ours)
+            handle.write(ours)
         return source
 
     def load(library: Path) -> ctypes.CDLL:
@@ -298,6 +314,6 @@ def load_direct_hpipm(
         "-lhpipm",
         "-lblasfeo",
     )
-    library = load_compiled(generate, "mpc", load, flags, "compiling the MPC's QP and HPIPM call")
+    library = load_compiled(generate, "mpc", load, flags, "compiling the MPC's QP and its solver")
     sizes = (blocks.size1_in(0), blocks.size1_in(1), rows.size1_out(0), blocks.size1_out(0))
-    return DirectHpipm(library, layout, sizes, qp_options)
+    return DirectQp(library, layout, sizes, qp_options, eliminated)

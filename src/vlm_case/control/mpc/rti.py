@@ -15,12 +15,13 @@ One control step of the ``rti`` mode is one SQP step from the shifted previous s
 3. The rows are evaluated at ``w + d`` for the controller's checks.
 
 Two ways to run it, one QP: where a C compiler is found, the ``rti`` mode evaluates the QP's
-dense stage blocks and calls HPIPM directly (:mod:`.hpipm_layout`, :mod:`.hpipm_qp`: one
-compiled library, no per-call allocation); otherwise, and for fatrop's RTI backup (so that
-the converged modes record what they did at results version 3), the data function and
-CasADi's ``conic`` plugin form one CasADi function (:func:`_step`). CasADi's ``sqpmethod``
-with ``max_iter: 1`` takes the same step but spent about twice as long around the QP; the
-step is measured by ``vlm-case bench mpc``.
+dense stage blocks and calls a compiled QP solver directly (:mod:`.hpipm_layout`,
+:mod:`.hpipm_qp`: one library, no per-call allocation), the interior-point method of
+:mod:`.ocp_ipm` (results version 6; HPIPM before). Otherwise, and for fatrop's RTI backup
+(so that the converged modes record what they did at results version 3), the data function
+and CasADi's ``conic`` plugin to HPIPM form one CasADi function (:func:`_step`). CasADi's
+``sqpmethod`` with ``max_iter: 1`` takes the same step but spent about twice as long around
+the QP; the step is measured by ``vlm-case bench mpc``.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ import numpy as np
 from vlm_case.codegen import CompileError, CompileMode, compiled_where_possible, load_compiled
 from vlm_case.control.mpc.config import MpcConfig
 from vlm_case.control.mpc.hpipm_layout import OcpLayout, StructureError, ocp_blocks
-from vlm_case.control.mpc.hpipm_qp import DirectHpipm, load_direct_hpipm
+from vlm_case.control.mpc.hpipm_qp import DirectQp, load_direct_qp
 from vlm_case.control.mpc.layout import NU, NX
+from vlm_case.control.mpc.ocp_ipm import eliminated_controls as eliminated_controls
 
 HESSIAN_RIDGE = 1e-6
 """Added to the Hessian's diagonal: the gap and the slacks can be flat in the cost (the gap
@@ -53,13 +55,21 @@ the error of the linearisation a real-time iteration makes anyway. A module cons
 configuration field: a new field would change the key of every stored run. It is the
 ``conic`` path's (fatrop's RTI backup, and ``rti`` without a compiler)."""
 
-DIRECT_QP_OPTIONS = (1e-3, 100.0)
-"""HPIPM's tolerance and initial barrier parameter ``mu0`` on the direct path (``rti`` with a
-compiler; results version 5; HPIPM's own ``mu0`` is 10). On the 1,296 QPs of the ``bench mpc``
-replay, against 1e-5 and 10: 6.70 interior-point iterations on average instead of 8.53, the
-same 13 QPs at the cap, and the first action within 4.5e-3 m/s^2 and 1.8e-4 rad wherever both
-converged. A warm start from the previous QP's solution was measured and not taken (design
-notes, "Solvers")."""
+DIRECT_QP_SOLVER = "ocp_ipm"
+"""The direct path's QP solver (``rti`` with a compiler): ``ocp_ipm`` (:mod:`.ocp_ipm`, results
+version 6) or ``hpipm`` (HPIPM's OCP solver, as at results version 5). On the 1,296 QPs of
+the ``bench mpc`` replay (2-core machine) ocp_ipm took 0.44 ms per QP at the median against
+HPIPM's 0.74 (7.2 iterations against 6.7, each about half the cost), and none stopped at the
+iteration cap, where HPIPM stopped at 14."""
+
+DIRECT_QP_OPTIONS = {"ocp_ipm": (1e-3, 1000.0), "hpipm": (1e-3, 100.0)}
+"""Each direct solver's tolerance (on each of its four residuals) and initial barrier
+parameter ``mu0``. HPIPM's (results version 5; its own ``mu0`` is 10): on the replay, against
+1e-5 and 10, 6.70 iterations on average instead of 8.53, the first action within 4.5e-3 m/s^2
+and 1.8e-4 rad wherever both converged. ocp_ipm's ``mu0``, the order of the slacks' linear
+penalties (1000), was the best of 1 to 1e5 on the replay's first 600 QPs (7.8 iterations on
+average; 27 with 10, 8.9 with 1e4). A warm start from the previous QP's solution was measured
+with HPIPM and not taken (design notes, "Solvers")."""
 
 QP_RESIDUALS = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
 
@@ -184,15 +194,15 @@ class RealTimeIteration:
     """The ``rti`` mode's solver, called like a CasADi NLP solver (``x0``, ``p``, bounds,
     ``lam_x0``, ``lam_g0`` in; ``x``, ``g``, ``lam_x``, ``lam_g`` out; :meth:`stats`).
 
-    Built by :func:`real_time_iteration`: either HPIPM called directly
+    Built by :func:`real_time_iteration`: either a QP solver called directly
     (:mod:`.hpipm_qp`, compiled) or the one CasADi function of :func:`_step`; ``compiled``
     says whether the QP data is compiled, ``direct`` whether HPIPM is called directly.
     """
 
-    def __init__(self, step: ca.Function | DirectHpipm, compiled: bool) -> None:
+    def __init__(self, step: ca.Function | DirectQp, compiled: bool) -> None:
         self._step = step
         self.compiled = compiled
-        self.direct = isinstance(step, DirectHpipm)
+        self.direct = isinstance(step, DirectQp)
         n_w = step.size1_in(0) if isinstance(step, ca.Function) else step.n_variables
         n_g = step.size1_in(4) if isinstance(step, ca.Function) else step.n_rows
         self._zeros = (np.zeros(n_w), np.zeros(n_g))
@@ -213,7 +223,7 @@ class RealTimeIteration:
         """One SQP step from ``x0`` (a CasADi error raises RuntimeError, as nlpsol's do)."""
         lam_x = self._zeros[0] if lam_x0 is None else lam_x0
         lam_g = self._zeros[1] if lam_g0 is None else lam_g0
-        if isinstance(self._step, DirectHpipm):
+        if isinstance(self._step, DirectQp):
             step, lam_x, lam_g, _, self._qp_iterations = self._step.qp(
                 x0, p, lbx, ubx, lbg, ubg, lam_g
             )
@@ -237,8 +247,9 @@ class RealTimeIteration:
 def real_time_iteration(
     config: MpcConfig, structure: RtiStructure, direct: bool = True
 ) -> RealTimeIteration:
-    """The ``rti`` solver for one problem: HPIPM called directly (``direct``, where it can be
-    compiled), else CasADi's ``conic`` interface with the QP data compiled where it can be."""
+    """The ``rti`` solver for one problem: :data:`DIRECT_QP_SOLVER` called directly
+    (``direct``, where it can be compiled), else CasADi's ``conic`` interface with the QP data
+    compiled where it can be."""
     if direct and config.compile_mode is not CompileMode.INTERPRETED:
         try:
             return RealTimeIteration(_direct(config, structure), compiled=True)
@@ -257,16 +268,18 @@ def real_time_iteration(
     return RealTimeIteration(_step(data, rows, qp), compiled)
 
 
-def _direct(config: MpcConfig, structure: RtiStructure) -> DirectHpipm:
-    """The QP's stage blocks and HPIPM compiled into one library (:mod:`.hpipm_qp`)."""
+def _direct(config: MpcConfig, structure: RtiStructure) -> DirectQp:
+    """The QP's stage blocks and its solver compiled into one library (:mod:`.hpipm_qp`)."""
     terms = _qp_terms(config, structure)
     bounds = (structure.lbx, structure.ubx)
     layout = OcpLayout.of(
         config.horizon_steps, structure.names, structure.stages, bounds, terms[3], terms[0]
     )
     blocks = ocp_blocks(layout, terms, structure.decision, structure.parameters)
-    options = (config.qp_mode, config.qp_max_iterations, *DIRECT_QP_OPTIONS)
-    return load_direct_hpipm(layout, blocks, _rows(structure), options)
+    solver = DIRECT_QP_SOLVER
+    options = (config.qp_mode, config.qp_max_iterations, *DIRECT_QP_OPTIONS[solver])
+    eliminated = eliminated_controls(layout, terms[3], terms[0]) if solver == "ocp_ipm" else None
+    return load_direct_qp(layout, blocks, _rows(structure), options, eliminated)
 
 
 def _compiled(data: ca.Function, rows: ca.Function) -> tuple[ca.Function, ca.Function]:
