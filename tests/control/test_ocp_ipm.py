@@ -127,3 +127,31 @@ def test_eliminating_the_slacks_leaves_the_step_as_it_was(
     for name in ("x", "lam_x", "lam_g"):
         scale = 1.0 + np.abs(kept[name])
         assert float(np.max(np.abs(eliminated[name] - kept[name]) / scale)) < 1e-7, name
+
+
+def test_a_qp_with_a_non_finite_entry_stops_at_once_with_a_finite_answer() -> None:
+    # NaN data (a parameter the domain check would have refused upstream) must not leave the
+    # C solver with NaN iterates: it stops before its first step and says why (status 3).
+    from tests.control.test_mpc import DRY, _observation
+    from vlm_case.control.mpc import rti
+    from vlm_case.control.mpc.config import MpcConfig, SolverKind
+    from vlm_case.control.mpc.hpipm_qp import DirectQp
+    from vlm_case.control.mpc.variants import make_mpc
+
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    problem = controller._problem
+    assert isinstance(problem.solver, rti.RealTimeIteration)
+    step_function = problem.solver._step
+    if not isinstance(step_function, DirectQp):
+        pytest.skip("no C compiler: the rti mode goes through conic")
+    x0, parameters = controller.problem_inputs(_observation(), DRY)
+    guess = controller._initial_guess(x0)
+    bounds = (problem.lbx, problem.ubx, problem.lbg, problem.ubg)
+    multipliers = np.zeros(len(problem.lbg))
+    *_, status, iterations = step_function.qp(guess, parameters, *bounds, multipliers)
+    assert (status, iterations) != (3, 0)  # the same QP, finite, is solved
+    broken = parameters.copy()
+    broken[-1] = np.nan  # the lane width
+    step, lam_x, _, status, iterations = step_function.qp(guess, broken, *bounds, multipliers)
+    assert (status, iterations) == (3, 0)
+    assert all(np.isfinite(values).all() for values in (step, lam_x))

@@ -326,8 +326,9 @@ static inline void sparse_mtv(const vc_sparse *sp, double alpha, const double *x
     for (e = 0; e < sp->n; ++e) y[sp->col[e]] += alpha * sp->value[e] * x[sp->row[e]];
 }
 
-/* Read the stage's blocks from `blocks` (hpipm_qp.c's layout); returns the pointer past them. */
-static const double *read_blocks(vc_stage *st, const double *p, int last) {
+/* Read the stage's blocks from `blocks` (hpipm_qp.c's layout); returns the pointer past them.
+ * An infinite bound is switched off; a NaN bound sets *broken (it must not drop its row). */
+static const double *read_blocks(vc_stage *st, const double *p, int last, int *broken) {
     int i, nc = st->nc;
     const double *bounds[2];
     if (!last) {
@@ -400,6 +401,7 @@ static const double *read_blocks(vc_stage *st, const double *p, int last) {
         st->rx_n[i] = count;
     }
     for (i = 0; i < nc; ++i) {
+        if (isnan(st->lo[i]) || isnan(st->hi[i])) *broken = 1;
         st->mlo[i] = isfinite(st->lo[i]) ? 1.0 : 0.0;
         st->mhi[i] = isfinite(st->hi[i]) ? 1.0 : 0.0;
         if (!st->mlo[i]) st->lo[i] = 0.0;
@@ -773,12 +775,12 @@ static void set_targets(vc_ipm *s, double target, int corrector) {
  * the iteration count and the four largest residuals (stationarity, dynamics, inequality,
  * complementarity). Returns 0 converged, 1 at the iteration cap, 2 a vanishing step, 3 NaN. */
 int vc_ipm_solve(vc_ipm *s, const double *blocks, double *out, double *info) {
-    int k, i, iteration = 0, status = 1;
-    double res[4], mu;
+    int k, i, iteration = 0, status = 1, broken = 0;
+    double res[4] = {NAN, NAN, NAN, NAN}, mu;
     const double *p = blocks;
     for (k = 0; k <= s->n; ++k) {
         vc_stage *st = &s->stages[k];
-        p = read_blocks(st, p, k == s->n);
+        p = read_blocks(st, p, k == s->n, &broken);
         memset(st->u, 0, st->nu * sizeof(double));
         memset(st->x, 0, st->nx * sizeof(double));
         memset(st->pi, 0, st->nx1 * sizeof(double));
@@ -794,6 +796,10 @@ int vc_ipm_solve(vc_ipm *s, const double *blocks, double *out, double *info) {
     }
     for (;;) {
         double alpha, alpha_aff, mu_aff, sigma;
+        if (broken) {
+            status = 3;
+            break;
+        }
         residuals(s, res, &mu);
         if (!(isfinite(res[0]) && isfinite(res[1]) && isfinite(res[2]) && isfinite(mu))) {
             status = 3;
