@@ -57,19 +57,21 @@ configuration field: a new field would change the key of every stored run. It is
 
 DIRECT_QP_SOLVER = "ocp_ipm"
 """The direct path's QP solver (``rti`` with a compiler): ``ocp_ipm`` (:mod:`.ocp_ipm`, results
-version 6) or ``hpipm`` (HPIPM's OCP solver, as at results version 5). On the 1,296 QPs of
-the ``bench mpc`` replay (2-core machine) ocp_ipm took 0.44 ms per QP at the median against
-HPIPM's 0.74 (7.2 iterations against 6.7, each about half the cost), and none stopped at the
-iteration cap, where HPIPM stopped at 14."""
+version 6) or ``hpipm`` (HPIPM's OCP solver, as at results version 5). On the ``bench mpc``
+replay (2-core machine, the two alternating): 7.17 iterations per QP against HPIPM's 6.76,
+none at the iteration cap where HPIPM stopped 13 of 1,296 there, about 49 us an iteration
+against 0.1 ms, and the controller's act() p99 1.56 ms against 3.42 (design notes,
+"Solvers")."""
 
 DIRECT_QP_OPTIONS = {"ocp_ipm": (1e-3, 1000.0), "hpipm": (1e-3, 100.0)}
 """Each direct solver's tolerance (on each of its four residuals) and initial barrier
 parameter ``mu0``. HPIPM's (results version 5; its own ``mu0`` is 10): on the replay, against
 1e-5 and 10, 6.70 iterations on average instead of 8.53, the first action within 4.5e-3 m/s^2
 and 1.8e-4 rad wherever both converged. ocp_ipm's ``mu0``, the order of the slacks' linear
-penalties (1000), was the best of 1 to 1e5 on the replay's first 600 QPs (7.8 iterations on
-average; 27 with 10, 8.9 with 1e4). A warm start from the previous QP's solution was measured
-with HPIPM and not taken (design notes, "Solvers")."""
+penalties, took the fewest iterations on the replay's 1,296 QPs (7.17 on average, against
+10.35 with 100 and 8.37 with 1e4), chosen on iteration counts, not outcomes (design notes,
+"Solvers", has the grid). A warm start from the previous QP's solution was measured with
+HPIPM and not taken."""
 
 QP_RESIDUALS = ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
 
