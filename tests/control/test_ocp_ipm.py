@@ -155,3 +155,29 @@ def test_a_qp_with_a_non_finite_entry_stops_at_once_with_a_finite_answer() -> No
     step, lam_x, _, status, iterations = step_function.qp(guess, broken, *bounds, multipliers)
     assert (status, iterations) == (3, 0)
     assert all(np.isfinite(values).all() for values in (step, lam_x))
+
+
+def test_the_blocks_of_a_qp_solved_again_give_the_same_answer() -> None:
+    # What benchmarks/bench_qp.py times: the last QP's blocks, solved again without being
+    # evaluated, take the same iterations; blocks of another size are refused.
+    from tests.control.test_mpc import SNOW, _observation
+    from vlm_case.control.mpc import rti
+    from vlm_case.control.mpc.config import MpcConfig, SolverKind
+    from vlm_case.control.mpc.hpipm_qp import DirectQp
+    from vlm_case.control.mpc.variants import make_mpc
+
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    solver = controller._problem.solver
+    assert isinstance(solver, rti.RealTimeIteration)
+    direct = solver._step
+    if not isinstance(direct, DirectQp):
+        pytest.skip("no C compiler: the rti mode goes through conic")
+    controller.reset()
+    controller.act(_observation(speed_mps=18.0, lateral_offset_m=0.2), SNOW)
+    iterations = solver.stats()["qp_iterations"]
+    blocks, answer = direct.blocks, direct._out.copy()
+    status, again = direct.solve_blocks(blocks)
+    assert (status, again) == (0, iterations)
+    np.testing.assert_array_equal(direct._out, answer)
+    with pytest.raises(ValueError, match="block entries"):
+        direct.solve_blocks(blocks[:-1])

@@ -155,6 +155,8 @@ class DirectQp:
         ]
         library.vc_rti_qp.restype = ctypes.c_int
         library.vc_rti_qp.argtypes = [pointer] * 11
+        library.vc_solve_blocks.restype = ctypes.c_int
+        library.vc_solve_blocks.argtypes = [pointer] * 4
         library.vc_rows.restype = ctypes.c_int
         library.vc_rows.argtypes = [pointer] * 4
         library.vc_qp_free.argtypes = [pointer]
@@ -223,6 +225,22 @@ class DirectQp:
         lam_g[to] = -layout.dynamics_sign * out[positions]
         self._initial_step(step, lam_g)
         return step, lam_x, lam_g, status, int(self._info[0])
+
+    @property
+    def blocks(self) -> np.ndarray:
+        """A copy of the stage blocks of the last QP (``hpipm_qp.c``'s layout)."""
+        return self._blocks.copy()
+
+    def solve_blocks(self, blocks: np.ndarray) -> tuple[int, int]:
+        """(status, iterations) of the QP of ``blocks`` (as :attr:`blocks` gives them), solved
+        by this instance's solver without evaluating the blocks: what a benchmark times."""
+        if blocks.shape != self._blocks.shape:
+            raise ValueError(f"expected {self._blocks.size} block entries, not {blocks.size}")
+        self._blocks[:] = blocks
+        status = self._library.vc_solve_blocks(
+            self._handle, *map(_pointer, (self._blocks, self._out, self._info))
+        )
+        return int(status), int(self._info[0])
 
     def _initial_step(self, step: np.ndarray, lam_g: np.ndarray) -> None:
         """x_0's step and the initial rows' multipliers, from the blocks' tail (x_0 left the

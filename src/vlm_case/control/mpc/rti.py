@@ -59,9 +59,9 @@ DIRECT_QP_SOLVER = "ocp_ipm"
 """The direct path's QP solver (``rti`` with a compiler): ``ocp_ipm`` (:mod:`.ocp_ipm`, results
 version 6) or ``hpipm`` (HPIPM's OCP solver, as at results version 5). On the ``bench mpc``
 replay (2-core machine, the two alternating): 7.17 iterations per QP against HPIPM's 6.76,
-none at the iteration cap where HPIPM stopped 13 of 1,296 there, about 49 us an iteration
-against 0.1 ms, and the controller's act() p99 1.56 ms against 3.42 (design notes,
-"Solvers")."""
+none at the iteration cap where HPIPM stopped 13 of 1,296 there, 44 us an iteration against
+115 when each solves the captured QPs alone (``benchmarks/bench_qp.py``), and the
+controller's act() p99 1.56 ms against 3.42 (design notes, "Solvers")."""
 
 DIRECT_QP_OPTIONS = {"ocp_ipm": (1e-3, 1000.0), "hpipm": (1e-3, 100.0)}
 """Each direct solver's tolerance (on each of its four residuals) and initial barrier
