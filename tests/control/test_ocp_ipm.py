@@ -181,3 +181,30 @@ def test_the_blocks_of_a_qp_solved_again_give_the_same_answer() -> None:
     np.testing.assert_array_equal(direct._out, answer)
     with pytest.raises(ValueError, match="block entries"):
         direct.solve_blocks(blocks[:-1])
+
+
+def test_an_infeasible_qp_ends_at_the_cap_with_a_finite_answer() -> None:
+    # Rows whose lower bound lies above their upper one (no step meets them): the solver runs
+    # to its iteration cap and hands back finite numbers, so the controller's checks decide.
+    from tests.control.test_mpc import SNOW, _observation
+    from vlm_case.control.mpc import rti
+    from vlm_case.control.mpc.config import MpcConfig, SolverKind
+    from vlm_case.control.mpc.hpipm_qp import DirectQp
+    from vlm_case.control.mpc.variants import make_mpc
+
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    problem = controller._problem
+    assert isinstance(problem.solver, rti.RealTimeIteration)
+    direct = problem.solver._step
+    if not isinstance(direct, DirectQp):
+        pytest.skip("no C compiler: the rti mode goes through conic")
+    observation = _observation(speed_mps=25.0, preview_curvature_1pm=np.full(31, 0.03))
+    x0, parameters = controller.problem_inputs(observation, SNOW)
+    lbg, ubg = problem.lbg.copy(), problem.ubg.copy()
+    rate_rows = [i for i, name in enumerate(problem.constraint_names) if "steer_rate" in name]
+    lbg[rate_rows], ubg[rate_rows] = 1.0, -1.0
+    guess, multipliers = controller._initial_guess(x0), np.zeros(len(lbg))
+    answer = direct.qp(guess, parameters, problem.lbx, problem.ubx, lbg, ubg, multipliers)
+    step, lam_x, lam_g, status, iterations = answer
+    assert (status, iterations) == (1, controller.config.qp_max_iterations)
+    assert all(np.isfinite(values).all() for values in (step, lam_x, lam_g))
