@@ -29,10 +29,10 @@ from vlm_case.experiments import bench
 
 def _direct(solver: object) -> DirectQp:
     """The compiled QP solver inside an ``rti`` problem's solver (none without a compiler)."""
-    step = getattr(solver, "_step", None)
-    if not isinstance(solver, rti.RealTimeIteration) or not isinstance(step, DirectQp):
+    direct = solver.direct_qp if isinstance(solver, rti.RealTimeIteration) else None
+    if direct is None:
         raise SystemExit("no C compiler: the rti mode goes through conic, nothing to time")
-    return step
+    return direct
 
 
 def _captured_blocks(config: VlmCaseConfig) -> list[np.ndarray]:

@@ -15,6 +15,20 @@ from vlm_case.control.mpc.layout import NU, NX
 from vlm_case.control.mpc.ocp_ipm import KEPT, eliminated_controls, solver_sizes
 
 
+def _direct_mpc() -> tuple[Any, Any]:
+    """A CASE-MPC in the rti mode and the compiled QP solver it calls (skips without one)."""
+    from vlm_case.control.mpc import rti
+    from vlm_case.control.mpc.config import MpcConfig, SolverKind
+    from vlm_case.control.mpc.variants import make_mpc
+
+    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    solver = controller._problem.solver
+    assert isinstance(solver, rti.RealTimeIteration)
+    if solver.direct_qp is None:
+        pytest.skip("no C compiler: the rti mode goes through conic")
+    return controller, solver.direct_qp
+
+
 def _one_stage(rows: Callable[[Any, Any], list[Any]], coupling: Any = 0.0) -> tuple[Any, ...]:
     """A one-stage program like :mod:`vlm_case.control.mpc.stages` writes (the dynamics use
     the first two controls only), with the given general rows and a cost term added."""
@@ -133,17 +147,9 @@ def test_a_qp_with_a_non_finite_entry_stops_at_once_with_a_finite_answer() -> No
     # NaN data (a parameter the domain check would have refused upstream) must not leave the
     # C solver with NaN iterates: it stops before its first step and says why (status 3).
     from tests.control.test_mpc import DRY, _observation
-    from vlm_case.control.mpc import rti
-    from vlm_case.control.mpc.config import MpcConfig, SolverKind
-    from vlm_case.control.mpc.hpipm_qp import DirectQp
-    from vlm_case.control.mpc.variants import make_mpc
 
-    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    controller, step_function = _direct_mpc()
     problem = controller._problem
-    assert isinstance(problem.solver, rti.RealTimeIteration)
-    step_function = problem.solver._step
-    if not isinstance(step_function, DirectQp):
-        pytest.skip("no C compiler: the rti mode goes through conic")
     x0, parameters = controller.problem_inputs(_observation(), DRY)
     guess = controller._initial_guess(x0)
     bounds = (problem.lbx, problem.ubx, problem.lbg, problem.ubg)
@@ -161,20 +167,11 @@ def test_the_blocks_of_a_qp_solved_again_give_the_same_answer() -> None:
     # What benchmarks/bench_qp.py times: the last QP's blocks, solved again without being
     # evaluated, take the same iterations; blocks of another size are refused.
     from tests.control.test_mpc import SNOW, _observation
-    from vlm_case.control.mpc import rti
-    from vlm_case.control.mpc.config import MpcConfig, SolverKind
-    from vlm_case.control.mpc.hpipm_qp import DirectQp
-    from vlm_case.control.mpc.variants import make_mpc
 
-    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
-    solver = controller._problem.solver
-    assert isinstance(solver, rti.RealTimeIteration)
-    direct = solver._step
-    if not isinstance(direct, DirectQp):
-        pytest.skip("no C compiler: the rti mode goes through conic")
+    controller, direct = _direct_mpc()
     controller.reset()
     controller.act(_observation(speed_mps=18.0, lateral_offset_m=0.2), SNOW)
-    iterations = solver.stats()["qp_iterations"]
+    iterations = controller._problem.solver.stats()["qp_iterations"]
     blocks, answer = direct.blocks, direct._out.copy()
     status, again = direct.solve_blocks(blocks)
     assert (status, again) == (0, iterations)
@@ -187,17 +184,9 @@ def test_an_infeasible_qp_ends_at_the_cap_with_a_finite_answer() -> None:
     # Rows whose lower bound lies above their upper one (no step meets them): the solver runs
     # to its iteration cap and hands back finite numbers, so the controller's checks decide.
     from tests.control.test_mpc import SNOW, _observation
-    from vlm_case.control.mpc import rti
-    from vlm_case.control.mpc.config import MpcConfig, SolverKind
-    from vlm_case.control.mpc.hpipm_qp import DirectQp
-    from vlm_case.control.mpc.variants import make_mpc
 
-    controller = make_mpc("case-mpc", MpcConfig(solver=SolverKind.RTI))
+    controller, direct = _direct_mpc()
     problem = controller._problem
-    assert isinstance(problem.solver, rti.RealTimeIteration)
-    direct = problem.solver._step
-    if not isinstance(direct, DirectQp):
-        pytest.skip("no C compiler: the rti mode goes through conic")
     observation = _observation(speed_mps=25.0, preview_curvature_1pm=np.full(31, 0.03))
     x0, parameters = controller.problem_inputs(observation, SNOW)
     lbg, ubg = problem.lbg.copy(), problem.ubg.copy()

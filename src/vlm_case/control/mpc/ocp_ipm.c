@@ -276,13 +276,12 @@ static inline void gemv(int rows, int cols, double alpha, const double *restrict
     }
 }
 
-/* C = A B (+ C where accumulate), all column-major: A rows x inner, B inner x cols. */
+/* C = A B, all column-major: A rows x inner, B inner x cols. */
 static inline void gemm(int rows, int inner, int cols, const double *restrict A,
-                        const double *restrict B, double *restrict C, int accumulate) {
+                        const double *restrict B, double *restrict C) {
     int i, j, c;
     for (j = 0; j < cols; ++j) {
-        if (!accumulate)
-            for (i = 0; i < rows; ++i) C[i + j * rows] = 0.0;
+        for (i = 0; i < rows; ++i) C[i + j * rows] = 0.0;
         for (c = 0; c < inner; ++c) {
             double b = B[c + j * inner];
             for (i = 0; i < rows; ++i) C[i + j * rows] += A[i + c * rows] * b;
@@ -607,7 +606,7 @@ static void factorise(vc_ipm *s) {
             for (j = 0; j < VC_NR; ++j)
                 memcpy(st->Br + j * VC_NX, st->B + st->rest[j] * VC_NX, VC_NX * sizeof(double));
             /* L = chol(M_uu + Br' P Br) */
-            gemm(VC_NX, VC_NX, VC_NR, P, st->Br, PB, 0);
+            gemm(VC_NX, VC_NX, VC_NR, P, st->Br, PB);
             for (j = 0; j < VC_NR; ++j)
                 for (i = 0; i < VC_NR; ++i) st->L[i + j * VC_NR] = M[i + j * VC_NUX];
             gemm_tn(VC_NR, VC_NX, VC_NR, st->Br, PB, st->L);

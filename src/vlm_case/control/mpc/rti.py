@@ -198,17 +198,27 @@ class RealTimeIteration:
 
     Built by :func:`real_time_iteration`: either a QP solver called directly
     (:mod:`.hpipm_qp`, compiled) or the one CasADi function of :func:`_step`; ``compiled``
-    says whether the QP data is compiled, ``direct`` whether HPIPM is called directly.
+    says whether the QP data is compiled, :attr:`direct` whether a QP solver is called
+    directly, :attr:`direct_qp` which.
     """
 
     def __init__(self, step: ca.Function | DirectQp, compiled: bool) -> None:
         self._step = step
         self.compiled = compiled
-        self.direct = isinstance(step, DirectQp)
         n_w = step.size1_in(0) if isinstance(step, ca.Function) else step.n_variables
         n_g = step.size1_in(4) if isinstance(step, ca.Function) else step.n_rows
         self._zeros = (np.zeros(n_w), np.zeros(n_g))
         self._qp_iterations = 0
+
+    @property
+    def direct_qp(self) -> DirectQp | None:
+        """The compiled QP solver this step calls directly (None on the ``conic`` path)."""
+        return self._step if isinstance(self._step, DirectQp) else None
+
+    @property
+    def direct(self) -> bool:
+        """Whether the QP goes straight to a compiled solver (not through ``conic``)."""
+        return self.direct_qp is not None
 
     def __call__(
         self,
